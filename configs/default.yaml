@@ -1,0 +1,44 @@
+# The default preset: Pepper-like values, the paper's weight set 1, kinematic plant.
+# Every key of every preset is optional; an omitted key takes the value given here.
+# Where a value comes from is written next to it. "choice" means no source gives it.
+robot:
+  base_mass: 16.5        # kg, m_b: MPC-Walkgen's Pepper ("zebulon") demo (MATH_NOTES.md)
+  base_height: 0.13      # m, l: height of the base CoM, same source
+  body_mass: 13.5        # kg, m_c: same source; m_b + m_c = 30 kg as in the paper (Sec. I)
+  body_height: 0.73      # m, h: height of the upper-body CoM, same source
+  support_radius: 0.09   # m, r of D': choice, inradius of an equilateral wheel triangle of
+                         # side ~0.31 m (r = side / (2 sqrt 3)), about Pepper's wheel spacing
+                         # inside its 42 cm base (paper, Sec. I)
+  body_reach_x: 0.1      # m, k^x of H: choice, a conservative lean of the upper-body CoM
+  body_reach_y: 0.1      # m, k^y of H: choice, same
+  gravity: 9.81          # m/s^2
+weights:                 # the paper's weight set 1 (Fig. 5): alpha_1 = alpha_2 = 10,
+  alpha1: 10.0           #   alpha_3 = 1, alpha_4 = 1e-5
+  alpha2: 10.0
+  alpha3: 1.0
+  alpha4: 1.0e-05
+  zeta_f: 0.5            # choice: the paper gives no zeta_f (MATH_NOTES.md says why 0.5)
+controller:
+  model: two_mass        # two_mass | one_mass (Fig. 7)
+  loop: closed           # closed | open (Fig. 8)
+  horizon: 20            # N: 2 s of preview at T = 0.1 s (paper, Sec. IV)
+  period: 0.1            # s, T (paper, Sec. IV)
+  solver: piqp           # piqp | daqp (optional extra)
+  yaw: fixed             # fixed (the paper) | follow_path (extension, see README)
+limits:
+  base_velocity: 1.4     # m/s: Pepper's maximum for short periods (paper, Sec. I)
+  base_acceleration: 1.7 # m/s^2: same
+  yaw_rate: 2.0          # rad/s: choice (only used with yaw: follow_path)
+  yaw_acceleration: 4.0  # rad/s^2: choice (only used with yaw: follow_path)
+sim:
+  kind: kinematic        # kinematic (exact model) | dynamic (lag, slip, noise, tipping)
+  seed: 0
+  dt: 0.005              # s: internal step of the dynamic plant
+  wheel_lag: 0.05        # s: choice, time constant of a stiff wheel velocity loop
+  wheel_acceleration_limit: 4.0  # m/s^2: choice, above the controller's 1.7 (motor torque)
+  body_stiffness: 12000.0        # N/m: choice, ~4.8 Hz with m_c = 13.5 kg (sqrt(k/m_c)/2pi)
+  body_damping: 560.0            # N s/m: damping ratio ~0.7 (d = 2 zeta sqrt(k m_c))
+  body_force_limit: 300.0        # N: choice, about 2.3 g on the upper body
+  slip: 0.02                     # fraction: choice, "slippage" (paper, Sec. I), small
+  slip_noise: 0.005              # m/s: choice, std of the ground velocity noise
+  encoder_noise: 0.0005          # m: choice, std on the measured c - b (joint encoders)

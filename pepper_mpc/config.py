@@ -1,0 +1,452 @@
+"""Typed, validated configuration: frozen dataclasses, YAML load and save.
+
+A configuration has five sections (``robot``, ``weights``, ``controller``, ``limits``, ``sim``)
+and an optional ``path`` (waypoints drawn in the dashboard, saved with a preset). Every key is
+optional: an omitted key takes the value of the shipped ``default`` preset
+(``configs/default.yaml``, which equals ``Config()``; a test keeps them equal).
+
+Rules, applied to files and to ``--set KEY=VALUE`` alike:
+
+* unknown keys, wrong types and out-of-range values are refused with a :class:`ConfigError`
+  naming the dotted key and the file;
+* a float field accepts an int, and a string that spells a finite number (PyYAML 1.1 reads
+  ``5e4`` and ``1e-5`` as strings); a bool is never a number; NaN and infinities are refused;
+* files are read with ``yaml.safe_load`` only (no tags that construct objects);
+* ``load_config_text(dump_config(c)) == c`` and dumping is deterministic.
+
+Changing a configuration builds a new object (:func:`with_overrides`, ``dataclasses.replace``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+import yaml
+
+from .errors import ConfigError
+from .files import atomic_write_text
+
+#: Largest horizon accepted (samples). The QP has 4N variables and 10N rows.
+MAX_HORIZON = 200
+#: Largest preset file read (bytes); larger files are refused before parsing.
+MAX_PRESET_BYTES = 256 * 1024
+#: Largest number of waypoints in a path.
+MAX_WAYPOINTS = 10_000
+
+_FLOAT_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+
+def _f(default: Any, *, lo: float | None = None, hi: float | None = None,
+       lo_open: bool = False, unit: str = "", doc: str = "") -> Any:
+    """A dataclass field with range metadata (``lo``/``hi`` bounds, ``lo_open`` for > lo)."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open,
+                                            "unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The two point masses and the geometry of the support and of the body's reach."""
+
+    base_mass: float = _f(16.5, lo=0.0, lo_open=True, unit="kg", doc="m_b, mobile base")
+    base_height: float = _f(0.13, lo=0.0, lo_open=True, unit="m", doc="l, height of b")
+    body_mass: float = _f(13.5, lo=0.0, lo_open=True, unit="kg", doc="m_c, upper body")
+    body_height: float = _f(0.73, lo=0.0, lo_open=True, unit="m", doc="h, height of c")
+    support_radius: float = _f(0.09, lo=0.0, lo_open=True, unit="m",
+                               doc="r, radius of D' (inradius of the wheel triangle D)")
+    body_reach_x: float = _f(0.1, lo=0.0, lo_open=True, unit="m", doc="k^x, half size of H")
+    body_reach_y: float = _f(0.1, lo=0.0, lo_open=True, unit="m", doc="k^y, half size of H")
+    gravity: float = _f(9.81, lo=0.0, lo_open=True, unit="m/s^2", doc="g")
+
+    @property
+    def total_mass(self) -> float:
+        """M = m_b + m_c (kg)."""
+        return self.base_mass + self.body_mass
+
+    @property
+    def combined_height(self) -> float:
+        """Height of the overall CoM, (m_b l + m_c h) / M (m): the 1-mass model's height."""
+        return (self.base_mass * self.base_height + self.body_mass * self.body_height) / (
+            self.total_mass
+        )
+
+
+@dataclass(frozen=True)
+class WeightsConfig:
+    """Weights of the four objectives (eq 41) and the CoP/body mix of O3 (eq 17)."""
+
+    alpha1: float = _f(10.0, lo=0.0, hi=1e12, doc="base velocity tracking O1")
+    alpha2: float = _f(10.0, lo=0.0, hi=1e12, doc="base position tracking O2")
+    alpha3: float = _f(1.0, lo=0.0, hi=1e12, doc="robustness O3 (CoP and body centring)")
+    alpha4: float = _f(1e-5, lo=0.0, lo_open=True, hi=1e12,
+                       doc="jerk smoothness O4; > 0 keeps the Hessian positive definite")
+    zeta_f: float = _f(0.5, lo=0.0, hi=1.0, doc="share of CoP centring in O3")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The MPC itself: model, loop, horizon, period, solver and yaw mode."""
+
+    model: Literal["two_mass", "one_mass"] = "two_mass"
+    loop: Literal["closed", "open"] = "closed"
+    horizon: int = _f(20, lo=1, hi=MAX_HORIZON, doc="N, samples in the horizon")
+    period: float = _f(0.1, lo=0.001, hi=1.0, unit="s", doc="T, control period")
+    solver: Literal["piqp", "daqp"] = "piqp"
+    yaw: Literal["fixed", "follow_path"] = "fixed"
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Velocity and acceleration boxes of the base (eqs 32-33) and yaw limits."""
+
+    base_velocity: float = _f(1.4, lo=0.0, lo_open=True, hi=100.0, unit="m/s")
+    base_acceleration: float = _f(1.7, lo=0.0, lo_open=True, hi=1000.0, unit="m/s^2")
+    yaw_rate: float = _f(2.0, lo=0.0, lo_open=True, hi=100.0, unit="rad/s")
+    yaw_acceleration: float = _f(4.0, lo=0.0, lo_open=True, hi=1000.0, unit="rad/s^2")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The plant: ``kinematic`` integrates the jerk exactly; ``dynamic`` is the real-ish robot.
+
+    Every effect of the dynamic simulator has its own key; setting it to 0 turns it off
+    (see ``pepper_mpc/sim/dynamic.py`` and the README for the physics and the defaults).
+    """
+
+    kind: Literal["kinematic", "dynamic"] = "kinematic"
+    seed: int = _f(0, lo=0, hi=2**32 - 1, doc="seed of every random draw of the plant")
+    dt: float = _f(0.005, lo=1e-4, hi=0.05, unit="s", doc="internal step of the dynamic plant")
+    wheel_lag: float = _f(0.05, lo=0.0, hi=2.0, unit="s",
+                          doc="time constant of the wheel velocity loop (0: none)")
+    wheel_acceleration_limit: float = _f(4.0, lo=0.0, hi=1000.0, unit="m/s^2",
+                                         doc="largest wheel acceleration (0: unlimited)")
+    body_stiffness: float = _f(12000.0, lo=0.0, hi=1e7, unit="N/m",
+                               doc="servo stiffness holding c on its command (0: rigid)")
+    body_damping: float = _f(560.0, lo=0.0, hi=1e6, unit="N s/m", doc="servo damping")
+    body_force_limit: float = _f(300.0, lo=0.0, hi=1e5, unit="N",
+                                 doc="largest servo force per axis (0: unlimited)")
+    slip: float = _f(0.02, lo=0.0, hi=0.5, doc="fraction of wheel velocity lost to slip")
+    slip_noise: float = _f(0.005, lo=0.0, hi=1.0, unit="m/s",
+                           doc="std of the random ground velocity added by slip")
+    encoder_noise: float = _f(0.0005, lo=0.0, hi=0.1, unit="m",
+                              doc="std of the noise on the measured body offset c - b")
+
+
+@dataclass(frozen=True)
+class PathConfig:
+    """A reference path saved with a preset: waypoints (m), speed (m/s), closed loop or not."""
+
+    waypoints: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0))
+    speed: float = _f(0.5, lo=0.0, hi=10.0, unit="m/s")
+    closed: bool = False
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole preset."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    path: PathConfig | None = None
+
+
+SECTIONS: dict[str, type] = {
+    "robot": RobotConfig,
+    "weights": WeightsConfig,
+    "controller": ControllerConfig,
+    "limits": LimitsConfig,
+    "sim": SimConfig,
+}
+
+
+# ----------------------------------------------------------------------------- coercion
+
+def parse_float(value: Any, key: str, source: str = "") -> float:
+    """A finite float from a YAML value: int, float, or a string spelling a number."""
+    if isinstance(value, bool):
+        raise ConfigError(f"expected a number, got a boolean ({value!r})", key, source)
+    if isinstance(value, (int, float)):
+        number = float(value)
+    elif isinstance(value, str) and _FLOAT_RE.match(value.strip()):
+        number = float(value.strip())
+    else:
+        raise ConfigError(f"expected a number, got {_describe(value)}", key, source)
+    if not math.isfinite(number):
+        raise ConfigError(f"must be a finite number, got {value!r}", key, source)
+    return number
+
+
+def _parse_int(value: Any, key: str, source: str) -> int:
+    if isinstance(value, bool):
+        raise ConfigError(f"expected an integer, got a boolean ({value!r})", key, source)
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    if isinstance(value, str) and re.fullmatch(r"[+-]?\d+", value.strip()):
+        return int(value.strip())
+    raise ConfigError(f"expected an integer, got {_describe(value)}", key, source)
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+def _check_range(number: float, meta: Any, key: str, source: str, unit: str = "") -> None:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    suffix = f" {unit}" if unit else ""
+    if lo is not None:
+        if meta.get("lo_open") and not number > lo:
+            raise ConfigError(f"must be > {lo}{suffix}, got {number}", key, source)
+        if not meta.get("lo_open") and not number >= lo:
+            raise ConfigError(f"must be >= {lo}{suffix}, got {number}", key, source)
+    if hi is not None and not number <= hi:
+        raise ConfigError(f"must be <= {hi}{suffix}, got {number}", key, source)
+
+
+def _coerce_field(fld: dataclasses.Field, hint: Any, value: Any, key: str, source: str) -> Any:
+    meta = fld.metadata
+    if get_origin(hint) is Literal:
+        choices = get_args(hint)
+        if not isinstance(value, str) or value not in choices:
+            raise ConfigError(
+                f"must be one of {', '.join(choices)}, got {_describe(value)}", key, source
+            )
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"expected true or false, got {_describe(value)}", key, source)
+        return value
+    if hint is int:
+        number = _parse_int(value, key, source)
+        _check_range(number, meta, key, source, meta.get("unit", ""))
+        return number
+    if hint is float:
+        number = parse_float(value, key, source)
+        _check_range(number, meta, key, source, meta.get("unit", ""))
+        return number
+    raise TypeError(f"unsupported field type {hint!r} for {key}")  # a bug, not bad input
+
+
+def _build_section(cls: type, data: Any, prefix: str, source: str) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping of keys, got {_describe(data)}", prefix, source)
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for name in data:
+        if not isinstance(name, str) or name not in fields:
+            known = ", ".join(fields)
+            raise ConfigError(f"unknown key (known: {known})", f"{prefix}.{name}", source)
+    values = {}
+    for name, value in data.items():
+        values[name] = _coerce_field(fields[name], hints[name], value, f"{prefix}.{name}", source)
+    return cls(**values)
+
+
+def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
+    """Validate a path mapping ``{waypoints: [[x, y], ...], speed: v, closed: bool}``."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping with waypoints and speed, got {_describe(data)}",
+                          prefix, source)
+    allowed = {"waypoints", "speed", "closed"}
+    for name in data:
+        if name not in allowed:
+            raise ConfigError(f"unknown key (known: {', '.join(sorted(allowed))})",
+                              f"{prefix}.{name}" if prefix else str(name), source)
+    key = f"{prefix}.waypoints" if prefix else "waypoints"
+    raw = data.get("waypoints")
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError("expected a non-empty list of [x, y] pairs", key, source)
+    if len(raw) > MAX_WAYPOINTS:
+        raise ConfigError(f"at most {MAX_WAYPOINTS} waypoints, got {len(raw)}", key, source)
+    points = []
+    for i, point in enumerate(raw):
+        if not isinstance(point, (list, tuple)) or len(point) != 2:
+            raise ConfigError(f"waypoint {i} must be a pair [x, y], got {_describe(point)}",
+                              key, source)
+        xy = tuple(parse_float(v, f"{key}[{i}]", source) for v in point)
+        if max(abs(xy[0]), abs(xy[1])) > 1e4:
+            raise ConfigError(f"waypoint {i} is more than 10 km away", key, source)
+        points.append(xy)
+    speed_key = f"{prefix}.speed" if prefix else "speed"
+    if "speed" not in data:
+        raise ConfigError("missing (m/s)", speed_key, source)
+    fields = {f.name: f for f in dataclasses.fields(PathConfig)}
+    speed = parse_float(data["speed"], speed_key, source)
+    _check_range(speed, fields["speed"].metadata, speed_key, source, "m/s")
+    closed = data.get("closed", False)
+    if not isinstance(closed, bool):
+        raise ConfigError(f"expected true or false, got {_describe(closed)}",
+                          f"{prefix}.closed" if prefix else "closed", source)
+    return PathConfig(waypoints=tuple(points), speed=speed, closed=closed)
+
+
+def config_from_dict(data: Any, source: str = "", base: Config | None = None) -> Config:
+    """Build a :class:`Config` from a parsed YAML mapping, on top of ``base`` (default preset).
+
+    Keys absent from ``data`` keep ``base``'s values. Raises :class:`ConfigError`.
+    """
+    base = base if base is not None else default_config()
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"a preset must be a mapping of sections, got {_describe(data)}",
+                          "", source)
+    known = list(SECTIONS) + ["path"]
+    for name in data:
+        if not isinstance(name, str) or name not in known:
+            raise ConfigError(f"unknown section (known: {', '.join(known)})", str(name), source)
+    changes: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        if name in data:
+            merged = dataclasses.asdict(getattr(base, name))
+            section = data[name]
+            if section is not None and not isinstance(section, dict):
+                raise ConfigError(f"expected a mapping of keys, got {_describe(section)}",
+                                  name, source)
+            merged.update(section or {})
+            changes[name] = _build_section(cls, merged, name, source)
+    if "path" in data:
+        changes["path"] = None if data["path"] is None else parse_path(data["path"], source)
+    return dataclasses.replace(base, **changes)
+
+
+def config_to_dict(config: Config) -> dict[str, Any]:
+    """Plain-data form of a configuration, sections and keys in declaration order."""
+    out: dict[str, Any] = {}
+    for name in SECTIONS:
+        out[name] = dataclasses.asdict(getattr(config, name))
+    if config.path is not None:
+        out["path"] = {
+            "waypoints": [[float(x), float(y)] for x, y in config.path.waypoints],
+            "speed": config.path.speed,
+            "closed": config.path.closed,
+        }
+    return out
+
+
+# ----------------------------------------------------------------------------- YAML
+
+def safe_yaml_load(text: str | bytes, source: str = "") -> Any:
+    """``yaml.safe_load`` with every parser error turned into a :class:`ConfigError`."""
+    if isinstance(text, bytes):
+        if len(text) > MAX_PRESET_BYTES:
+            raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"not UTF-8 text ({exc.reason})", "", source) from None
+    if len(text) > MAX_PRESET_BYTES:
+        raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"malformed YAML{where}: {problem}", "", source) from None
+    except (ValueError, TypeError, RecursionError) as exc:  # e.g. int overflow in a tag
+        raise ConfigError(f"malformed YAML: {exc}", "", source) from None
+
+
+def load_config_text(text: str | bytes, source: str = "") -> Config:
+    """Parse and validate a preset given as YAML text."""
+    return config_from_dict(safe_yaml_load(text, source), source)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a preset file. Raises :class:`ConfigError` naming key and file."""
+    path = Path(path)
+    source = str(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_PRESET_BYTES:
+            raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read file ({exc.strerror or exc})", "", source) from None
+    return load_config_text(data, source)
+
+
+def dump_config(config: Config, header: str = "") -> str:
+    """YAML text of a configuration; deterministic, and ``load_config_text`` inverts it."""
+    body = yaml.safe_dump(config_to_dict(config), sort_keys=False, default_flow_style=None,
+                          allow_unicode=True, width=100)
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    return ("\n".join(lines) + "\n" if lines else "") + body
+
+
+def save_config(config: Config, path: str | Path, header: str = "") -> None:
+    """Write a preset atomically."""
+    atomic_write_text(path, dump_config(config, header))
+
+
+def with_overrides(config: Config, assignments: list[str], source: str = "--set") -> Config:
+    """Apply ``KEY=VALUE`` strings (dotted YAML paths, values parsed as YAML)."""
+    data: dict[str, Any] = {}
+    for text in assignments:
+        if "=" not in text:
+            raise ConfigError(f"expected KEY=VALUE, got {text!r}", "", source)
+        key, raw = text.split("=", 1)
+        key = key.strip()
+        parts = key.split(".")
+        if len(parts) != 2 or parts[0] not in SECTIONS or not parts[1]:
+            raise ConfigError(
+                f"unknown key (expected SECTION.KEY with SECTION one of {', '.join(SECTIONS)})",
+                key, source,
+            )
+        value = safe_yaml_load(raw, source) if raw.strip() else None
+        if value is None:
+            raise ConfigError("missing value", key, source)
+        data.setdefault(parts[0], {})[parts[1]] = value
+    return config_from_dict(data, source, base=config)
+
+
+# ----------------------------------------------------------------------------- presets
+
+def configs_dir() -> Path:
+    """The folder of shipped presets (``configs/`` at the top of the source tree)."""
+    return Path(__file__).resolve().parent.parent / "configs"
+
+
+def shipped_presets() -> dict[str, Path]:
+    """Names and files of the shipped presets."""
+    folder = configs_dir()
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
+_DEFAULT: Config | None = None
+
+
+def default_config() -> Config:
+    """The shipped ``default`` preset (equal to ``Config()``)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        path = configs_dir() / "default.yaml"
+        _DEFAULT = config_from_dict(safe_yaml_load(path.read_bytes(), str(path)),
+                                    str(path), base=Config()) if path.exists() else Config()
+    return _DEFAULT
+
+
+def resolve_preset(name_or_path: str) -> Config:
+    """A preset argument: a file path if it has a ``/`` or ends in .yaml/.yml, else a name."""
+    if "/" in name_or_path or name_or_path.endswith((".yaml", ".yml")):
+        return load_config(name_or_path)
+    presets = shipped_presets()
+    if name_or_path not in presets:
+        raise ConfigError(
+            f"no shipped preset of that name (known: {', '.join(presets)})", "", name_or_path
+        )
+    return load_config(presets[name_or_path])

@@ -1,0 +1,213 @@
+"""The MPC controller: a state and a reference window in, a plan and a command out.
+
+Each period (Section IV, Fig. 4):
+
+1. pick the state to plan from: the measured one (closed loop) or the controller's own
+   prediction of it from the previous plan (open loop, the paper's Fig. 8);
+2. plan the yaw (``yaw.py``; constant in ``fixed`` mode) and, in ``follow_path`` mode,
+   turn H's rows;
+3. compute the QP's linear term and bounds (one mat-vec, ``qp.MPCProblem.vectors``);
+4. solve. *Exact shortcut*: the unconstrained optimum ``x_u = K theta`` (``K = -H^-1 G``,
+   built once) is the QP's optimum whenever it satisfies every row, so it is taken then
+   without calling the solver (``shortcut=True``, the default);
+5. turn the first jerk into velocity commands (``model.Command``: the eq 6 profile).
+
+Failure never stops the loop and never yields NaN. The fallbacks, in order:
+
+* ``fallback``: the solver failed or its answer violates a row by more than 1e-6 (rows are
+  unit length, so metres-like): solve the *soft* QP, in which every row may be violated
+  by a slack ``s`` costing ``rho ||s||^2 / 2`` (rho = 1e7 x the largest diagonal of H).
+  It is always feasible; this is what recovers from states the hard constraints cannot
+  hold (CoP outside D'', body outside H, base above its velocity limit);
+* ``fallback_unconstrained``: the soft QP failed too: take ``x_u``;
+* ``hold``: the state itself was not finite: zero jerk from the last finite state.
+
+``Plan.status`` says which; ``Plan.solver_status`` what the backend said.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import Config
+from .model import Command, RobotState, integrate
+from .qp import MPCProblem
+from .reference import ReferenceWindow
+from .solvers import PiqpBackend, make_backend
+from .yaw import desired_headings, plan_yaw
+
+#: Largest row violation (unit-length rows, so about metres) accepted from a solver.
+FEASIBILITY_TOLERANCE = 1e-6
+#: Plan statuses that count as a QP failure in the metrics.
+FAILURE_STATUSES = ("fallback", "fallback_unconstrained", "hold")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One period's decision.
+
+    Attributes:
+        status: ``solved``, ``fallback``, ``fallback_unconstrained`` or ``hold``.
+        solver_status: the backend's word for the hard QP (``shortcut`` if not called).
+        iterations: solver iterations (0 for the shortcut).
+        solve_time: wall time (s) of building the vectors and solving, fallbacks included.
+        command: the velocity commands for this period.
+        state: the state the plan started from.
+        x: (n,) the jerks over the horizon (see ``qp.VariableLayout``).
+        yaw: (N,) planned yaw at the horizon's samples (rad).
+    """
+
+    status: str
+    solver_status: str
+    iterations: int
+    solve_time: float
+    command: Command
+    state: RobotState
+    x: np.ndarray
+    theta: np.ndarray
+    yaw: np.ndarray
+    problem: MPCProblem = field(repr=False)
+
+    def horizon(self) -> dict[str, np.ndarray]:
+        """Predicted positions (N, 2) of ``base``, ``body`` and ``cop`` (for drawing)."""
+        return self.problem.horizon(self.x, self.theta)
+
+
+class _SoftQP:
+    """The always-feasible fallback QP: ``lo <= V x - s <= hi`` with slack cost rho/2 |s|^2."""
+
+    def __init__(self, H: np.ndarray, V: np.ndarray) -> None:
+        n, m = H.shape[0], V.shape[0]
+        self.n = n
+        rho = 1e7 * max(1.0, float(np.max(np.diag(H))))
+        Hs = np.zeros((n + m, n + m))
+        Hs[:n, :n] = H
+        Hs[n:, n:] = rho * np.eye(m)
+        self._backend = PiqpBackend(Hs, np.hstack([V, -np.eye(m)]))
+
+    def update_constraints(self, V: np.ndarray) -> None:
+        self._backend.update_constraints(np.hstack([V, -np.eye(V.shape[0])]))
+
+    def solve(self, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+        result = self._backend.solve(np.concatenate([g, np.zeros(len(lo))]), lo, hi)
+        return result.x[: self.n] if result.ok else None
+
+
+class Controller:
+    """Linear MPC of the paper for one configuration; build a new one when it changes.
+
+    Args:
+        config: the whole configuration (weights, model, horizon, period, limits, solver).
+        shortcut: take the unconstrained optimum when it satisfies every row (exact).
+    """
+
+    def __init__(self, config: Config, shortcut: bool = True) -> None:
+        self.config = config
+        self.shortcut = shortcut
+        self.problem = p = MPCProblem(config)
+        self.backend = make_backend(config.controller.solver, p.hessian, p.constraint_matrix)
+        # Unconstrained optimum x_u = K theta (one mat-vec per period).
+        self._unconstrained_map = -np.linalg.solve(p.hessian, p.gradient_map)
+        self._soft: _SoftQP | None = None
+        self._constraints = p.constraint_matrix
+        self._predicted: RobotState | None = None
+        self._last_finite: RobotState | None = None
+        self._reference_yaw: float | None = None
+        self.failures = 0
+
+    # ----------------------------------------------------------------- state
+
+    def reset(self) -> None:
+        """Forget the open-loop prediction and the held heading (a new run)."""
+        self._predicted = None
+        self._last_finite = None
+        self._reference_yaw = None
+
+    def _planning_state(self, measured: RobotState) -> tuple[RobotState, bool]:
+        """The state to plan from, and whether it is usable (finite)."""
+        open_loop = self.config.controller.loop == "open"
+        state = self._predicted if (open_loop and self._predicted is not None) else measured
+        if not state.is_finite():
+            if self._last_finite is None:
+                return RobotState.at_rest(np.zeros(2)), False
+            return self._last_finite, False
+        if self.config.controller.model == "one_mass":
+            # c == b in the 1-mass model: the body is held straight above the base.
+            state = state.replace(body=state.base.copy())
+        self._last_finite = state
+        return state, True
+
+    # ----------------------------------------------------------------- step
+
+    def step(self, measured: RobotState, reference: ReferenceWindow) -> Plan:
+        """One control period: plan from ``measured`` toward ``reference``."""
+        cfg = self.config
+        T = cfg.controller.period
+        p = self.problem
+        state, usable = self._planning_state(measured)
+        if self._reference_yaw is None:
+            self._reference_yaw = state.yaw
+
+        start = time.perf_counter()
+        # Yaw over the horizon (planned before the QP, so H's rows stay linear).
+        if cfg.controller.yaw == "follow_path":
+            desired = desired_headings(reference.velocities, state.yaw)
+        else:
+            desired = np.full(p.N, self._reference_yaw)
+        yaw, yaw_acc = plan_yaw(state.yaw, state.yaw_rate, desired, T,
+                                cfg.limits.yaw_rate, cfg.limits.yaw_acceleration)
+        vector_map = None
+        if cfg.controller.yaw == "follow_path" and p.two_mass:
+            # H turns with the base: its rows use the planned yaw at each sample.
+            self._constraints, vector_map = p.turned(yaw)
+            self.backend.update_constraints(self._constraints)
+            if self._soft is not None:
+                self._soft.update_constraints(self._constraints)
+
+        theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
+        g, lo, hi = p.vectors(theta, vector_map)
+        x, status, solver_status, iterations = self._solve(theta, g, lo, hi, usable)
+        elapsed = time.perf_counter() - start
+
+        base_jerk, body_jerk = p.first_jerks(x)
+        command = Command(duration=T, base_start=state.base, body_start=state.body,
+                          base_jerk=base_jerk, body_jerk=body_jerk, yaw_rate=state.yaw_rate,
+                          yaw_acceleration=float(yaw_acc[0]))
+        if status != "solved":
+            self.failures += 1
+        # Open loop feeds back its own prediction of the next state.
+        self._predicted = RobotState(
+            base=integrate(state.base, base_jerk, T), body=integrate(state.body, body_jerk, T),
+            yaw=float(yaw[0]), yaw_rate=state.yaw_rate + float(yaw_acc[0]) * T)
+        return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw,
+                    p)
+
+    def _solve(self, theta: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               usable: bool) -> tuple[np.ndarray, str, str, int]:
+        """(x, status, solver_status, iterations), never a non-finite x."""
+        n = self.problem.size
+        if not usable:
+            return np.zeros(n), "hold", "not solved: state not finite", 0
+        x_u = self._unconstrained_map @ theta
+        if self.shortcut and self._feasible(x_u, lo, hi):
+            return x_u, "solved", "shortcut", 0
+        result = self.backend.solve(g, lo, hi)
+        if result.ok and self._feasible(result.x, lo, hi, FEASIBILITY_TOLERANCE):
+            return result.x, "solved", result.status, result.iterations
+        solver_status = result.status if not result.ok else "violates rows"
+        if self._soft is None:
+            self._soft = _SoftQP(self.problem.hessian, self._constraints)
+        x_soft = self._soft.solve(g, lo, hi)
+        if x_soft is not None and np.isfinite(x_soft).all():
+            return x_soft, "fallback", solver_status, result.iterations
+        if np.isfinite(x_u).all():
+            return x_u, "fallback_unconstrained", solver_status, result.iterations
+        return np.zeros(n), "hold", solver_status, result.iterations
+
+    def _feasible(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  tol: float = 1e-9) -> bool:
+        v = self._constraints @ x
+        return bool(np.all(v >= lo - tol) and np.all(v <= hi + tol))

@@ -1,0 +1,84 @@
+"""Run metrics, accumulated one period at a time (constant memory but for solve times).
+
+* ``tracking_rms``, ``max_tracking_error``: |b - B_ref| over the rows (m);
+* ``max_cop_octagon_ratio``: max over rows of ``geometry.octagon_ratio`` of the CoP relative
+  to the base (1 on D''s boundary);
+* ``min_support_margin``: signed distance (m) from the CoP to D's edges, negative outside;
+* ``max_body_offset``: max |c - b| (m);
+* ``qp_failures``: periods whose plan status is a fallback (``controller.FAILURE_STATUSES``);
+* ``solve_us_median``, ``solve_us_p99``: wall time of the QP update and solve (us);
+* ``fell``: the robot fell during the run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .controller import FAILURE_STATUSES
+from .geometry import octagon_ratio, support_margin
+
+
+@dataclass(frozen=True)
+class Metrics:
+    tracking_rms: float
+    max_tracking_error: float
+    max_cop_octagon_ratio: float
+    min_support_margin: float
+    max_body_offset: float
+    qp_failures: int
+    solve_us_median: float
+    solve_us_p99: float
+    fell: bool
+    periods: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class MetricsAccumulator:
+    """Feed it one row per period with :meth:`add`; read :meth:`result` at any time."""
+
+    def __init__(self, support_radius: float) -> None:
+        self.r = support_radius
+        self.count = 0
+        self._sq = 0.0
+        self._max_err = 0.0
+        self._max_ratio = 0.0
+        self._min_margin = math.inf
+        self._max_offset = 0.0
+        self._failures = 0
+        self._fell = False
+        self._solve_us: list[float] = []
+
+    def add(self, ref: np.ndarray, base: np.ndarray, yaw: float, body: np.ndarray,
+            cop: np.ndarray, status: str, solve_us: float, fallen: bool) -> None:
+        err = math.hypot(base[0] - ref[0], base[1] - ref[1])
+        self.count += 1
+        self._sq += err * err
+        self._max_err = max(self._max_err, err)
+        rel = cop - base
+        self._max_ratio = max(self._max_ratio, float(octagon_ratio(rel, self.r)))
+        self._min_margin = min(self._min_margin, float(support_margin(cop, base, yaw, self.r)))
+        self._max_offset = max(self._max_offset,
+                               math.hypot(body[0] - base[0], body[1] - base[1]))
+        self._failures += status in FAILURE_STATUSES
+        self._fell = self._fell or bool(fallen)
+        self._solve_us.append(solve_us)
+
+    def result(self) -> Metrics:
+        times = np.array(self._solve_us) if self._solve_us else np.zeros(1)
+        return Metrics(
+            tracking_rms=math.sqrt(self._sq / self.count) if self.count else 0.0,
+            max_tracking_error=self._max_err,
+            max_cop_octagon_ratio=self._max_ratio,
+            min_support_margin=self._min_margin if self.count else 0.0,
+            max_body_offset=self._max_offset,
+            qp_failures=self._failures,
+            solve_us_median=float(np.median(times)),
+            solve_us_p99=float(np.percentile(times, 99)),
+            fell=self._fell,
+            periods=self.count,
+        )

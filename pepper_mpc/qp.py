@@ -1,0 +1,317 @@
+"""The QP of eqs 13-44, assembled in exactly one place.
+
+Decision vector (jerks, m/s^3), named blocks of N samples each:
+
+* 2-mass model: ``X = [C'''x, C'''y, B'''x, B'''y]`` (size 4N; eq 41's working variable);
+* 1-mass model: ``X = [B'''x, B'''y]`` (size 2N; c == b, only the base is controlled).
+
+Per-period data is one parameter vector ``theta`` (see :class:`ParameterLayout`): the
+initial states ``b_0, c_0`` and the reference ``B_ref, B'_ref`` over the horizon.
+
+Every objective is written as a residual that is affine in ``X`` and ``theta``,
+``e = A X + E theta``, so that ``||e||^2 / 2`` has Hessian ``A^T A`` and linear term
+``A^T E theta`` (MATH_NOTES: safer than transcribing the printed blocks, and it carries the
+errata of eqs 11-12, 14 and 24 by construction):
+
+* O1 = ||B' - B'_ref||^2 / 2, with the *velocity* matrices (eq 14's ``U_b`` is a misprint);
+* O2 = ||B - B_ref||^2 / 2;
+* O3 = zeta_f ||P - B||^2 / 2 + (1 - zeta_f) ||C - B||^2 / 2 (the minus sign of eq 24's
+  base rows follows from ``C - B``);
+* O4 = ||X||^2 / 2.
+
+Constraints, every row double-sided ``lo <= V X <= hi`` with ``lo, hi = const - F theta``:
+
+* ``cop`` (4N rows): P - B in the octagon D'' in world axes (eqs 28-31);
+* ``base_velocity``, ``base_acceleration`` (2N rows each): eqs 32-36;
+* ``body`` (2N rows, 2-mass only): C - B in the rectangle H (eqs 37-40); in
+  ``follow_path`` yaw mode its rows are turned by the predicted yaw and rebuilt each period.
+
+Every row of V is scaled to unit length (bounds scaled alike): the feasible set is the same,
+and solvers' tolerances then act in metres-like units on every row (QP_SOLVERS.md).
+
+What is constant for a configuration (Hessian, V, the matrices that map theta to the linear
+term and to the bounds) is built once here; :meth:`MPCProblem.vectors` is the per-period
+work: one matrix-vector product.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Config
+from .geometry import OCTAGON_NORMALS, octagon_half_widths
+from .prediction import CopPrediction, Prediction
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Slices of the per-period parameter vector ``theta``.
+
+    ``theta = [b0x (3), b0y (3), c0x (3), c0y (3), Bref_x (N), Bref_y (N), dBref_x (N),
+    dBref_y (N)]``; the states are (position, velocity, acceleration).
+    """
+
+    N: int
+
+    @property
+    def size(self) -> int:
+        return 12 + 4 * self.N
+
+    def base(self, axis: int) -> slice:
+        return slice(3 * axis, 3 * axis + 3)
+
+    def body(self, axis: int) -> slice:
+        return slice(6 + 3 * axis, 9 + 3 * axis)
+
+    def ref_pos(self, axis: int) -> slice:
+        return slice(12 + axis * self.N, 12 + (axis + 1) * self.N)
+
+    def ref_vel(self, axis: int) -> slice:
+        return slice(12 + (2 + axis) * self.N, 12 + (3 + axis) * self.N)
+
+
+@dataclass(frozen=True)
+class VariableLayout:
+    """Slices of the decision vector X (jerk blocks of N samples)."""
+
+    N: int
+    two_mass: bool
+
+    @property
+    def size(self) -> int:
+        return (4 if self.two_mass else 2) * self.N
+
+    def base(self, axis: int) -> slice:
+        offset = 2 if self.two_mass else 0
+        return slice((offset + axis) * self.N, (offset + axis + 1) * self.N)
+
+    def body(self, axis: int) -> slice:
+        """Body jerk block; in the 1-mass model the body moves with the base."""
+        if not self.two_mass:
+            return self.base(axis)
+        return slice(axis * self.N, (axis + 1) * self.N)
+
+
+class _Affine:
+    """An affine expression ``A X + E theta`` with N rows, built block by block."""
+
+    def __init__(self, N: int, xl: VariableLayout, pl: ParameterLayout) -> None:
+        self.A = np.zeros((N, xl.size))
+        self.E = np.zeros((N, pl.size))
+
+
+def _combine(a: _Affine, b: _Affine, sa: np.ndarray | float, sb: np.ndarray | float,
+             xl: VariableLayout, pl: ParameterLayout) -> _Affine:
+    """Row-wise ``sa * a + sb * b`` (sa, sb scalars or (N,) arrays)."""
+    out = _Affine(a.A.shape[0], xl, pl)
+    sa = np.asarray(sa, dtype=float).reshape(-1, 1)
+    sb = np.asarray(sb, dtype=float).reshape(-1, 1)
+    out.A = sa * a.A + sb * b.A
+    out.E = sa * a.E + sb * b.E
+    return out
+
+
+class MPCProblem:
+    """Everything of the QP that depends only on the configuration.
+
+    Attributes:
+        hessian: (n, n) positive definite, ``sum_i alpha_i Q_i``.
+        constraint_matrix: (m, n) V with unit-length rows (fixed-yaw rows of H).
+        row_groups: name -> slice of the rows of V.
+        variables, parameters: the layouts of X and theta.
+    """
+
+    def __init__(self, config: Config) -> None:
+        c = config.controller
+        self.config = config
+        self.N = N = c.horizon
+        self.T = T = c.period
+        self.two_mass = c.model == "two_mass"
+        self.variables = xl = VariableLayout(N, self.two_mass)
+        self.parameters = pl = ParameterLayout(N)
+        pred = Prediction.build(N, T)
+        copm = (CopPrediction.build(pred, config.robot) if self.two_mass
+                else CopPrediction.build_one_mass(pred, config.robot))
+        self.prediction, self.cop_prediction = pred, copm
+
+        # ---- affine expressions per axis (the whole model lives here) ----
+        def expr() -> _Affine:
+            return _Affine(N, xl, pl)
+
+        base_pos, base_vel, base_acc, body_pos, cop_rel, body_rel, ref_p, ref_v = (
+            [], [], [], [], [], [], [], [])
+        for ax in (0, 1):
+            bs, bx = pl.base(ax), xl.base(ax)
+            cs = pl.body(ax) if self.two_mass else pl.base(ax)
+            cx = xl.body(ax)
+            e = expr(); e.A[:, bx] = pred.U_pos; e.E[:, bs] = pred.S_pos; base_pos.append(e)
+            e = expr(); e.A[:, bx] = pred.U_vel; e.E[:, bs] = pred.S_vel; base_vel.append(e)
+            e = expr(); e.A[:, bx] = pred.U_acc; e.E[:, bs] = pred.S_acc; base_acc.append(e)
+            e = expr(); e.A[:, cx] += pred.U_pos; e.E[:, cs] += pred.S_pos; body_pos.append(e)
+            # P - B = U_pc C''' + (U_pb - U) B''' + S_pc c0 + (S_pb - S) b0   (eqs 10, 22)
+            e = expr()
+            e.A[:, bx] += copm.U_pb - pred.U_pos
+            e.E[:, bs] += copm.S_pb - pred.S_pos
+            if self.two_mass:
+                e.A[:, cx] += copm.U_pc
+                e.E[:, cs] += copm.S_pc
+            cop_rel.append(e)
+            # C - B = U C''' - U B''' + S c0 - S b0   (eq 37)
+            e = expr()
+            if self.two_mass:
+                e.A[:, cx] += pred.U_pos; e.A[:, bx] -= pred.U_pos
+                e.E[:, cs] += pred.S_pos; e.E[:, bs] -= pred.S_pos
+            body_rel.append(e)
+            e = expr(); e.E[:, pl.ref_pos(ax)] = np.eye(N); ref_p.append(e)
+            e = expr(); e.E[:, pl.ref_vel(ax)] = np.eye(N); ref_v.append(e)
+        self._base_pos, self._body_pos, self._cop_rel, self._body_rel = (
+            base_pos, body_pos, cop_rel, body_rel)
+
+        # ---- objectives: residuals and weights ----
+        w = config.weights
+        residuals: list[tuple[float, _Affine]] = []
+        for ax in (0, 1):
+            residuals.append((w.alpha1, _combine(base_vel[ax], ref_v[ax], 1, -1, xl, pl)))
+            residuals.append((w.alpha2, _combine(base_pos[ax], ref_p[ax], 1, -1, xl, pl)))
+            residuals.append((w.alpha3 * w.zeta_f, cop_rel[ax]))
+            if self.two_mass:
+                residuals.append((w.alpha3 * (1.0 - w.zeta_f), body_rel[ax]))
+        n = xl.size
+        H = w.alpha4 * np.eye(n)
+        G = np.zeros((n, pl.size))
+        for weight, r in residuals:
+            if weight != 0.0:
+                H += weight * r.A.T @ r.A
+                G += weight * r.A.T @ r.E
+        self.hessian = 0.5 * (H + H.T)
+        self.gradient_map = G
+        self._residuals = residuals
+
+        # ---- constraints ----
+        lim, robot = config.limits, config.robot
+        half = octagon_half_widths(robot.support_radius)
+        groups: list[tuple[str, _Affine, np.ndarray]] = []
+        octagon = []
+        for k, (nx, ny) in enumerate(OCTAGON_NORMALS):
+            octagon.append((_combine(cop_rel[0], cop_rel[1], nx, ny, xl, pl), half[k]))
+        groups.append(("cop", *self._rows(octagon)))
+        groups.append(("base_velocity", *self._rows(
+            [(base_vel[0], lim.base_velocity), (base_vel[1], lim.base_velocity)])))
+        groups.append(("base_acceleration", *self._rows(
+            [(base_acc[0], lim.base_acceleration), (base_acc[1], lim.base_acceleration)])))
+        if self.two_mass:
+            groups.append(("body", *self._rows(
+                [(body_rel[0], robot.body_reach_x), (body_rel[1], robot.body_reach_y)])))
+        V = np.vstack([g[1][0] for g in groups])
+        F = np.vstack([g[1][1] for g in groups])
+        bound = np.concatenate([g[2] for g in groups])
+        self.row_groups: dict[str, slice] = {}
+        start = 0
+        for name, (A, _), _b in groups:
+            self.row_groups[name] = slice(start, start + A.shape[0])
+            start += A.shape[0]
+        norms = np.linalg.norm(V, axis=1)
+        self.row_scale = 1.0 / np.where(norms > 0, norms, 1.0)
+        self.constraint_matrix = np.asfortranarray(V * self.row_scale[:, None])
+        self._bound = bound * self.row_scale
+        # One matrix maps theta to [gradient; scaled F theta]: a period is one mat-vec.
+        self._vector_map = np.vstack([G, F * self.row_scale[:, None]])
+        for a in (self.hessian, self.constraint_matrix, self._vector_map, self._bound,
+                  self.row_scale):
+            a.flags.writeable = False
+
+    @staticmethod
+    def _rows(items: list[tuple[_Affine, float]]) -> tuple[tuple[np.ndarray, np.ndarray],
+                                                           np.ndarray]:
+        A = np.vstack([e.A for e, _ in items])
+        E = np.vstack([e.E for e, _ in items])
+        bound = np.concatenate([np.full(e.A.shape[0], b) for e, b in items])
+        return (A, E), bound
+
+    # ------------------------------------------------------------------ per period
+
+    @property
+    def size(self) -> int:
+        return self.variables.size
+
+    @property
+    def rows(self) -> int:
+        return self.constraint_matrix.shape[0]
+
+    def theta(self, base0: np.ndarray, body0: np.ndarray, ref_pos: np.ndarray,
+              ref_vel: np.ndarray) -> np.ndarray:
+        """Parameter vector from states (3, 2) and the reference over the horizon (N, 2)."""
+        return np.concatenate([base0.T.ravel(), body0.T.ravel(), ref_pos.T.ravel(),
+                               ref_vel.T.ravel()])
+
+    def vectors(self, theta: np.ndarray, vector_map: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Linear term ``g`` (n,) and bounds ``lo, hi`` (m,) for this period.
+
+        ``vector_map`` is the one :meth:`turned` returns in ``follow_path`` yaw mode.
+        """
+        out = (self._vector_map if vector_map is None else vector_map) @ theta
+        n = self.size
+        g, shift = out[:n], out[n:]
+        return g, -self._bound - shift, self._bound - shift
+
+    def turned(self, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint matrix and vector map with H's rows turned by the predicted yaw (N,).
+
+        For ``follow_path`` yaw mode: in the base frame ``R(-yaw_i) (C_i - B_i)`` must lie in
+        ``[-k, k]``. Row norms do not change with yaw (the x and y rows act on separate
+        blocks with equal norms), so the scale is reused. 1-mass problems have no H rows and
+        are returned unchanged.
+        """
+        if "body" not in self.row_groups:
+            return self.constraint_matrix, self._vector_map
+        c, s = np.cos(yaw), np.sin(yaw)
+        xl, pl = self.variables, self.parameters
+        along = _combine(self._body_rel[0], self._body_rel[1], c, s, xl, pl)
+        across = _combine(self._body_rel[0], self._body_rel[1], -s, c, xl, pl)
+        rows = self.row_groups["body"]
+        scale = self.row_scale[rows][:, None]
+        V = np.array(self.constraint_matrix, order="F")
+        V[rows] = np.vstack([along.A, across.A]) * scale
+        vector_map = np.array(self._vector_map)
+        n = self.size
+        vector_map[n + rows.start:n + rows.stop] = np.vstack([along.E, across.E]) * scale
+        return V, vector_map
+
+    # ------------------------------------------------------------------ evaluation
+
+    def objective(self, x: np.ndarray, theta: np.ndarray) -> float:
+        """The cost of eq 41 up to a constant: ``x^T H x / 2 + g^T x``."""
+        g = self.gradient_map @ theta
+        return float(0.5 * x @ self.hessian @ x + g @ x)
+
+    def objective_terms(self, x: np.ndarray, theta: np.ndarray) -> dict[str, float]:
+        """Each weighted residual's value ``w ||e||^2 / 2`` plus O4, for inspection."""
+        out = {"O4": 0.5 * self.config.weights.alpha4 * float(x @ x)}
+        names = ["O1x", "O2x", "O3px", "O3cx", "O1y", "O2y", "O3py", "O3cy"]
+        per_axis = 4 if self.two_mass else 3
+        for k, (weight, r) in enumerate(self._residuals):
+            e = r.A @ x + r.E @ theta
+            name = names[(k // per_axis) * 4 + k % per_axis]
+            out[name] = 0.5 * weight * float(e @ e)
+        return out
+
+    def gradient(self, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Gradient of :meth:`objective`: ``H x + g``."""
+        return self.hessian @ x + self.gradient_map @ theta
+
+    def horizon(self, x: np.ndarray, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """Predicted base, body and CoP positions (N, 2) from a solution ``x``."""
+        def ev(exprs: list[_Affine]) -> np.ndarray:
+            return np.stack([e.A @ x + e.E @ theta for e in exprs], axis=1)
+        base = ev(self._base_pos)
+        return {"base": base, "body": ev(self._body_pos), "cop": base + ev(self._cop_rel)}
+
+    def first_jerks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jerk of the first period for the base and the body, each (2,)."""
+        xl = self.variables
+        base = np.array([x[xl.base(0).start], x[xl.base(1).start]])
+        body = np.array([x[xl.body(0).start], x[xl.body(1).start]])
+        return base, body

@@ -1,0 +1,187 @@
+"""QP backends behind one small interface.
+
+Each backend solves ``min x^T H x / 2 + g^T x  s.t.  lo <= A x <= hi`` where ``H`` and ``A``
+are set up once and only ``g, lo, hi`` change from one solve to the next.
+
+* ``piqp``: interior point (``piqp.DenseSolver``), the default; no warm start. Settings:
+  ``preconditioner_iter = 0`` (rows are already unit length; measured faster, same answer,
+  see ``tests/test_solvers.py`` and the benchmark).
+* ``daqp``: dual active set (``daqp.Model``), warm-started from the previous active set;
+  an optional extra (``pip install pepper-mpc[daqp]``).
+
+Results report a status (``solved``, ``max_iter``, ``infeasible``, ``numerics``,
+``failed``), the iteration count and the wall time. No backend exception leaks out.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SolverUnavailableError
+
+SOLVED = "solved"
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """One solve: ``x`` (n,) is a private copy, or None when nothing usable came out."""
+
+    x: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time: float  # s, wall time of the update and solve
+
+    @property
+    def ok(self) -> bool:
+        return self.status == SOLVED and self.x is not None
+
+
+class QPBackend(ABC):
+    """A QP with fixed ``H`` (n, n) and ``A`` (m, n); each solve takes new ``g, lo, hi``."""
+
+    name: str = ""
+
+    def __init__(self, H: np.ndarray, A: np.ndarray) -> None:
+        self.n = H.shape[0]
+        self.m = A.shape[0]
+        if H.shape != (self.n, self.n) or A.shape[1] != self.n:
+            raise ValueError(f"H {H.shape} and A {A.shape} do not fit")
+
+    def solve(self, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> SolveResult:
+        """Solve with this period's vectors; shapes are checked before the backend sees them
+        (piqp silently corrupts its workspace on a wrong size)."""
+        if g.shape != (self.n,) or lo.shape != (self.m,) or hi.shape != (self.m,):
+            raise ValueError(f"expected g ({self.n},), bounds ({self.m},); got "
+                             f"{g.shape}, {lo.shape}, {hi.shape}")
+        start = time.perf_counter()
+        try:
+            x, status, iterations = self._solve(g, lo, hi)
+        except Exception as exc:  # a backend's own error becomes a status, never a crash
+            return SolveResult(None, f"failed: {type(exc).__name__}", 0,
+                               time.perf_counter() - start)
+        elapsed = time.perf_counter() - start
+        if x is not None and not np.isfinite(x).all():
+            return SolveResult(None, "numerics", iterations, elapsed)
+        return SolveResult(x, status, iterations, elapsed)
+
+    @abstractmethod
+    def _solve(self, g: np.ndarray, lo: np.ndarray, hi: np.ndarray
+               ) -> tuple[np.ndarray | None, str, int]:
+        """Backend-specific solve: (x copy or None, status, iterations)."""
+
+    @abstractmethod
+    def update_constraints(self, A: np.ndarray) -> None:
+        """Replace the constraint matrix (same shape), e.g. turned rows of H."""
+
+
+class PiqpBackend(QPBackend):
+    """piqp's dense interior-point solver, set up once."""
+
+    name = "piqp"
+
+    def __init__(self, H: np.ndarray, A: np.ndarray, preconditioner_iter: int = 0) -> None:
+        super().__init__(H, A)
+        import piqp
+
+        self._piqp = piqp
+        self._status = {
+            piqp.PIQP_SOLVED: SOLVED,
+            piqp.PIQP_MAX_ITER_REACHED: "max_iter",
+            piqp.PIQP_PRIMAL_INFEASIBLE: "infeasible",
+            piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
+            piqp.PIQP_NUMERICS: "numerics",
+        }
+        self._H = np.asfortranarray(H, dtype=float)
+        self._A = np.asfortranarray(A, dtype=float)
+        self._solver = piqp.DenseSolver()
+        self._solver.settings.preconditioner_iter = preconditioner_iter
+        self._solver.settings.verbose = False
+        self._setup = False
+
+    def _solve(self, g, lo, hi):
+        if not self._setup:
+            self._solver.setup(self._H, g, G=self._A, h_l=lo, h_u=hi)
+            self._setup = True
+        else:
+            self._solver.update(c=g, h_l=lo, h_u=hi)
+        status = self._solver.solve()
+        label = self._status.get(status, f"failed: piqp status {status}")
+        result = self._solver.result
+        x = np.array(result.x) if label == SOLVED else None
+        return x, label, int(result.info.iter)
+
+    def update_constraints(self, A):
+        if A.shape != self._A.shape:
+            raise ValueError(f"expected A {self._A.shape}, got {A.shape}")
+        self._A = np.asfortranarray(A, dtype=float)
+        if self._setup:
+            self._solver.update(G=self._A)
+
+
+class DaqpBackend(QPBackend):
+    """daqp's dual active-set solver, set up once and warm-started from the last active set."""
+
+    name = "daqp"
+
+    def __init__(self, H: np.ndarray, A: np.ndarray) -> None:
+        super().__init__(H, A)
+        import daqp
+
+        self._H = np.ascontiguousarray(H, dtype=float)
+        self._A = np.ascontiguousarray(A, dtype=float)
+        self._model = daqp.Model()
+        self._setup = False
+
+    def _solve(self, g, lo, hi):
+        g = np.ascontiguousarray(g)
+        lo = np.ascontiguousarray(lo)
+        hi = np.ascontiguousarray(hi)
+        if not self._setup:
+            flag = self._model.setup(self._H, g, self._A, hi, lo)
+            if isinstance(flag, tuple):
+                flag = flag[0]
+            if flag is not None and flag < 0:
+                return None, f"failed: daqp setup {flag}", 0
+            self._setup = True
+        else:
+            flag = self._model.update(f=g, bupper=hi, blower=lo)
+            if flag is not None and flag < 0:
+                return None, f"failed: daqp update {flag}", 0
+        x, _fval, exitflag, info = self._model.solve()
+        iterations = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+        if exitflag > 0:
+            return np.array(x, dtype=float), SOLVED, iterations
+        # daqp exit flags: -1 infeasible, -2 cycling, -3 unbounded, -4 iteration limit.
+        label = {-1: "infeasible", -2: "numerics", -3: "numerics", -4: "max_iter"}.get(
+            exitflag, f"failed: daqp exitflag {exitflag}")
+        return None, label, iterations
+
+    def update_constraints(self, A):
+        if A.shape != self._A.shape:
+            raise ValueError(f"expected A {self._A.shape}, got {A.shape}")
+        self._A = np.ascontiguousarray(A, dtype=float)
+        if self._setup:
+            self._model.update(A=self._A)
+
+
+BACKENDS = {"piqp": PiqpBackend, "daqp": DaqpBackend}
+
+
+def available_backends() -> list[str]:
+    """Names of the backends whose package is installed."""
+    return [name for name in BACKENDS if importlib.util.find_spec(name) is not None]
+
+
+def make_backend(name: str, H: np.ndarray, A: np.ndarray) -> QPBackend:
+    """A backend by name; raises :class:`SolverUnavailableError` if its package is missing."""
+    if name not in BACKENDS:
+        raise SolverUnavailableError(f"unknown QP solver {name!r} (known: {', '.join(BACKENDS)})")
+    if importlib.util.find_spec(name) is None:
+        raise SolverUnavailableError(
+            f"QP solver {name!r} is not installed (pip install 'pepper-mpc[{name}]')")
+    return BACKENDS[name](H, A)

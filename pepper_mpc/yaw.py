@@ -1,0 +1,57 @@
+"""Yaw of the base: an extension of the paper (which keeps the yaw fixed).
+
+``controller.yaw: fixed`` (the paper) holds the heading the run started with.
+``controller.yaw: follow_path`` turns the base toward the direction of the reference
+velocity, within ``limits.yaw_rate`` and ``limits.yaw_acceleration``. The yaw is planned
+*before* the QP, over the same horizon, by a rate- and acceleration-limited tracker
+(bang-bang with a braking curve, constant acceleration over each period). The planned yaw
+is then known, so H's rows turned with the base stay linear (``qp.MPCProblem.turned``).
+The octagon D'' stays in world axes, so the balance constraint does not depend on the yaw.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def wrap(angle: float) -> float:
+    """Angle in (-pi, pi]."""
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def desired_headings(velocities: np.ndarray, current: float, min_speed: float = 1e-3
+                     ) -> np.ndarray:
+    """Heading of each reference velocity (N, 2), unwrapped to stay continuous from
+    ``current``; where the reference stops, the previous heading is kept."""
+    out = np.empty(len(velocities))
+    last = current
+    for i, (vx, vy) in enumerate(velocities):
+        if math.hypot(vx, vy) > min_speed:
+            last = last + wrap(math.atan2(vy, vx) - last)
+        out[i] = last
+    return out
+
+
+def plan_yaw(yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: float,
+             acc_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw (N,) and yaw acceleration (N,) over the horizon toward ``desired`` (N,).
+
+    Each period applies the constant acceleration that moves the rate toward the
+    braking-curve rate ``sign(e) min(rate_max, sqrt(2 acc_max |e|), |e| / T)``, clipped to
+    ``acc_max``; yaw and rate then follow exactly (constant acceleration over T).
+    """
+    n = len(desired)
+    yaws, accs = np.empty(n), np.empty(n)
+    for i in range(n):
+        err = desired[i] - yaw
+        target = math.copysign(min(rate_max, math.sqrt(2.0 * acc_max * abs(err)), abs(err) / T),
+                               err)
+        acc = min(acc_max, max(-acc_max, (target - rate) / T))
+        new_rate = min(rate_max, max(-rate_max, rate + acc * T))
+        acc = (new_rate - rate) / T
+        yaw += T * (rate + new_rate) / 2.0
+        rate = new_rate
+        yaws[i], accs[i] = yaw, acc
+    return yaws, accs
