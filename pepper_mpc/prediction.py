@@ -73,12 +73,12 @@ class CopPrediction:
         g, M = robot.gravity, robot.total_mass
         kb = robot.base_mass / (M * g)
         kc = robot.body_mass / (M * g)
-        l, h = robot.base_height, robot.body_height
+        base_h, body_h = robot.base_height, robot.body_height
         return CopPrediction(
-            U_pb=kb * (g * pred.U_pos - l * pred.U_acc),
-            U_pc=kc * (g * pred.U_pos - h * pred.U_acc),
-            S_pb=kb * (g * pred.S_pos - l * pred.S_acc),
-            S_pc=kc * (g * pred.S_pos - h * pred.S_acc),
+            U_pb=kb * (g * pred.U_pos - base_h * pred.U_acc),
+            U_pc=kc * (g * pred.U_pos - body_h * pred.U_acc),
+            S_pb=kb * (g * pred.S_pos - base_h * pred.S_acc),
+            S_pc=kc * (g * pred.S_pos - body_h * pred.S_acc),
         )
 
     @staticmethod

@@ -137,35 +137,35 @@ class MPCProblem:
         self.prediction, self.cop_prediction = pred, copm
 
         # ---- affine expressions per axis (the whole model lives here) ----
-        def expr() -> _Affine:
-            return _Affine(N, xl, pl)
+        def expr(x_terms=(), theta_terms=()) -> _Affine:
+            """Sum of ``matrix @ X[block]`` and ``matrix @ theta[block]`` terms."""
+            e = _Affine(N, xl, pl)
+            for block, matrix in x_terms:
+                e.A[:, block] += matrix
+            for block, matrix in theta_terms:
+                e.E[:, block] += matrix
+            return e
 
         base_pos, base_vel, base_acc, body_pos, cop_rel, body_rel, ref_p, ref_v = (
             [], [], [], [], [], [], [], [])
         for ax in (0, 1):
-            bs, bx = pl.base(ax), xl.base(ax)
+            bx, bs = xl.base(ax), pl.base(ax)  # base jerk block, base state in theta
+            cx = xl.body(ax)  # the body jerk block (the base's in the 1-mass model)
             cs = pl.body(ax) if self.two_mass else pl.base(ax)
-            cx = xl.body(ax)
-            e = expr(); e.A[:, bx] = pred.U_pos; e.E[:, bs] = pred.S_pos; base_pos.append(e)
-            e = expr(); e.A[:, bx] = pred.U_vel; e.E[:, bs] = pred.S_vel; base_vel.append(e)
-            e = expr(); e.A[:, bx] = pred.U_acc; e.E[:, bs] = pred.S_acc; base_acc.append(e)
-            e = expr(); e.A[:, cx] += pred.U_pos; e.E[:, cs] += pred.S_pos; body_pos.append(e)
-            # P - B = U_pc C''' + (U_pb - U) B''' + S_pc c0 + (S_pb - S) b0   (eqs 10, 22)
-            e = expr()
-            e.A[:, bx] += copm.U_pb - pred.U_pos
-            e.E[:, bs] += copm.S_pb - pred.S_pos
-            if self.two_mass:
-                e.A[:, cx] += copm.U_pc
-                e.E[:, cs] += copm.S_pc
-            cop_rel.append(e)
-            # C - B = U C''' - U B''' + S c0 - S b0   (eq 37)
-            e = expr()
-            if self.two_mass:
-                e.A[:, cx] += pred.U_pos; e.A[:, bx] -= pred.U_pos
-                e.E[:, cs] += pred.S_pos; e.E[:, bs] -= pred.S_pos
-            body_rel.append(e)
-            e = expr(); e.E[:, pl.ref_pos(ax)] = np.eye(N); ref_p.append(e)
-            e = expr(); e.E[:, pl.ref_vel(ax)] = np.eye(N); ref_v.append(e)
+            U, S = pred.U_pos, pred.S_pos
+            base_pos.append(expr([(bx, U)], [(bs, S)]))
+            base_vel.append(expr([(bx, pred.U_vel)], [(bs, pred.S_vel)]))
+            base_acc.append(expr([(bx, pred.U_acc)], [(bs, pred.S_acc)]))
+            body_pos.append(expr([(cx, U)], [(cs, S)]))
+            # P - B = U_pc C''' + (U_pb - U) B''' + S_pc c0 + (S_pb - S) b0   (eqs 10, 22);
+            # in the 1-mass model U_pc = S_pc = 0 and U_pb, S_pb are eq 5's.
+            cop_rel.append(expr([(bx, copm.U_pb - U), (cx, copm.U_pc)],
+                                [(bs, copm.S_pb - S), (cs, copm.S_pc)]))
+            # C - B = U C''' - U B''' + S c0 - S b0 (eq 37); identically 0 in the 1-mass model.
+            body_rel.append(expr([(cx, U), (bx, -U)], [(cs, S), (bs, -S)]) if self.two_mass
+                            else expr())
+            ref_p.append(expr((), [(pl.ref_pos(ax), np.eye(N))]))
+            ref_v.append(expr((), [(pl.ref_vel(ax), np.eye(N))]))
         self._base_pos, self._body_pos, self._cop_rel, self._body_rel = (
             base_pos, body_pos, cop_rel, body_rel)
 

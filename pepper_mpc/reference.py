@@ -241,14 +241,29 @@ def _sharp_turn() -> Scenario:
                     description="2 m straight, then a sharp 90-degree left turn (Figs. 5-8)")
 
 
+def arc_polyline(pieces: list[tuple[float, float]], step: float = 0.05) -> np.ndarray:
+    """Waypoints (K, 2) of a chain of pieces ``(length m, curvature 1/m)`` from the origin
+    heading +x, sampled every ``step`` m (midpoint heading: exact chords of each arc)."""
+    point, heading, points = np.zeros(2), 0.0, [np.zeros(2)]
+    for length, curvature in pieces:
+        count = max(1, int(round(length / step)))
+        ds = length / count
+        for _ in range(count):
+            heading += curvature * ds / 2.0
+            point = point + ds * np.array([math.cos(heading), math.sin(heading)])
+            heading += curvature * ds / 2.0
+            points.append(point)
+    return np.array(points)
+
+
 def _complex() -> Scenario:
-    # Several curves of alternating direction (like Fig. 9), sampled every 5 cm.
-    s = np.linspace(0.0, 1.0, 161)
-    x = 6.0 * s
-    y = 0.9 * np.sin(2.0 * np.pi * 1.25 * s) + 0.4 * np.sin(2.0 * np.pi * 0.5 * s)
-    path = Path(np.stack([x, y], axis=1), speed=0.6)
+    # Like Fig. 9: curves of both directions, radius 0.7 m at 1 m/s (1.4 m/s^2 lateral).
+    R = 0.7
+    pieces = [(1.0, 0.0), (math.pi / 2 * R, 1 / R), (0.5, 0.0), (math.pi * R, -1 / R),
+              (0.5, 0.0), (0.75 * math.pi * R, 1 / R), (1.0, 0.0)]
+    path = Path(arc_polyline(pieces), speed=1.0)
     return Scenario("complex", path, round(path.nominal_duration() + 3.0, 1),
-                    description="a winding path of several curves (Fig. 9)")
+                    description="curves to the left and right, radius 0.7 m at 1 m/s (Fig. 9)")
 
 
 def _high_speed() -> Scenario:

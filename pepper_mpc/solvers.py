@@ -3,9 +3,12 @@
 Each backend solves ``min x^T H x / 2 + g^T x  s.t.  lo <= A x <= hi`` where ``H`` and ``A``
 are set up once and only ``g, lo, hi`` change from one solve to the next.
 
-* ``piqp``: interior point (``piqp.DenseSolver``), the default; no warm start. Settings:
-  ``preconditioner_iter = 0`` (rows are already unit length; measured faster, same answer,
-  see ``tests/test_solvers.py`` and the benchmark).
+* ``piqp``: interior point (``piqp.DenseSolver``), the default; no warm start. Settings
+  validated on this problem: ``preconditioner_iter = 0`` (rows are already unit length),
+  ``eps_abs = 1e-9`` and ``eps_rel = 1e-12`` (defaults 1e-8, 1e-9). The Hessian's smallest
+  eigenvalue is about alpha_4 = 1e-5, so the defaults left jerks off by up to 2e-3
+  relative to an exact active-set answer (daqp); these agree to about 3e-6 for one more
+  iteration, and still converge with bounds of 1e6 (a smaller eps_abs does not).
 * ``daqp``: dual active set (``daqp.Model``), warm-started from the previous active set;
   an optional extra (``pip install pepper-mpc[daqp]``).
 
@@ -84,7 +87,8 @@ class PiqpBackend(QPBackend):
 
     name = "piqp"
 
-    def __init__(self, H: np.ndarray, A: np.ndarray, preconditioner_iter: int = 0) -> None:
+    def __init__(self, H: np.ndarray, A: np.ndarray, preconditioner_iter: int = 0,
+                 eps_abs: float = 1e-9, eps_rel: float = 1e-12) -> None:
         super().__init__(H, A)
         import piqp
 
@@ -96,11 +100,14 @@ class PiqpBackend(QPBackend):
             piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
             piqp.PIQP_NUMERICS: "numerics",
         }
-        self._H = np.asfortranarray(H, dtype=float)
-        self._A = np.asfortranarray(A, dtype=float)
+        self._H = np.array(H, dtype=float, order="F")
+        self._A = np.array(A, dtype=float, order="F")
         self._solver = piqp.DenseSolver()
-        self._solver.settings.preconditioner_iter = preconditioner_iter
-        self._solver.settings.verbose = False
+        settings = self._solver.settings
+        settings.preconditioner_iter = preconditioner_iter
+        settings.verbose = False
+        settings.eps_abs = settings.eps_duality_gap_abs = eps_abs
+        settings.eps_rel = settings.eps_duality_gap_rel = eps_rel
         self._setup = False
 
     def _solve(self, g, lo, hi):
@@ -118,7 +125,7 @@ class PiqpBackend(QPBackend):
     def update_constraints(self, A):
         if A.shape != self._A.shape:
             raise ValueError(f"expected A {self._A.shape}, got {A.shape}")
-        self._A = np.asfortranarray(A, dtype=float)
+        self._A = np.array(A, dtype=float, order="F")
         if self._setup:
             self._solver.update(G=self._A)
 
@@ -132,8 +139,9 @@ class DaqpBackend(QPBackend):
         super().__init__(H, A)
         import daqp
 
-        self._H = np.ascontiguousarray(H, dtype=float)
-        self._A = np.ascontiguousarray(A, dtype=float)
+        # Private writable copies: daqp refuses read-only buffers.
+        self._H = np.array(H, dtype=float, order="C")
+        self._A = np.array(A, dtype=float, order="C")
         self._model = daqp.Model()
         self._setup = False
 
@@ -164,7 +172,7 @@ class DaqpBackend(QPBackend):
     def update_constraints(self, A):
         if A.shape != self._A.shape:
             raise ValueError(f"expected A {self._A.shape}, got {A.shape}")
-        self._A = np.ascontiguousarray(A, dtype=float)
+        self._A = np.array(A, dtype=float, order="C")
         if self._setup:
             self._model.update(A=self._A)
 

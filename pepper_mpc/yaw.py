@@ -38,16 +38,19 @@ def plan_yaw(yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: f
              acc_max: float) -> tuple[np.ndarray, np.ndarray]:
     """Yaw (N,) and yaw acceleration (N,) over the horizon toward ``desired`` (N,).
 
-    Each period applies the constant acceleration that moves the rate toward the
-    braking-curve rate ``sign(e) min(rate_max, sqrt(2 acc_max |e|), |e| / T)``, clipped to
-    ``acc_max``; yaw and rate then follow exactly (constant acceleration over T).
+    Each period aims at the end rate ``v`` from which braking at ``acc_max`` stops exactly
+    on the heading: with ``e`` the error left after this period's first half,
+    ``v^2 / (2 a) + T v / 2 = e``, so ``v = a (sqrt(T^2/4 + 2|e|/a) - T/2)``, capped by
+    ``2|e|/T`` and ``rate_max``; the acceleration is clipped to ``acc_max``. Yaw and rate
+    then follow exactly (constant acceleration over T). Discrete steps leave a residual
+    wobble below 1e-3 rad near the target.
     """
     n = len(desired)
     yaws, accs = np.empty(n), np.empty(n)
     for i in range(n):
-        err = desired[i] - yaw
-        target = math.copysign(min(rate_max, math.sqrt(2.0 * acc_max * abs(err)), abs(err) / T),
-                               err)
+        err = desired[i] - yaw - T * rate / 2.0
+        brake = acc_max * (math.sqrt(T * T / 4.0 + 2.0 * abs(err) / acc_max) - T / 2.0)
+        target = math.copysign(min(rate_max, brake, 2.0 * abs(err) / T), err)
         acc = min(acc_max, max(-acc_max, (target - rate) / T))
         new_rate = min(rate_max, max(-rate_max, rate + acc * T))
         acc = (new_rate - rate) / T
