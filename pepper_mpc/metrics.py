@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -51,7 +52,7 @@ class MetricsAccumulator:
         self._max_offset = 0.0
         self._failures = 0
         self._fell = False
-        self._solve_us: list[float] = []
+        self._solve_us = array("d")  # 8 bytes a period: 100,000 periods is 0.8 MB
 
     def add(self, ref: np.ndarray, base: np.ndarray, yaw: float, body: np.ndarray,
             cop: np.ndarray, status: str, solve_us: float, fallen: bool) -> None:
@@ -69,7 +70,7 @@ class MetricsAccumulator:
         self._solve_us.append(solve_us)
 
     def result(self) -> Metrics:
-        times = np.array(self._solve_us) if self._solve_us else np.zeros(1)
+        times = np.frombuffer(self._solve_us, dtype=float) if self._solve_us else np.zeros(1)
         return Metrics(
             tracking_rms=math.sqrt(self._sq / self.count) if self.count else 0.0,
             max_tracking_error=self._max_err,
