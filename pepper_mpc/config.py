@@ -52,15 +52,15 @@ def _f(default: Any, *, lo: float | None = None, hi: float | None = None,
 class RobotConfig:
     """The two point masses and the geometry of the support and of the body's reach."""
 
-    base_mass: float = _f(16.5, lo=0.0, lo_open=True, unit="kg", doc="m_b, mobile base")
-    base_height: float = _f(0.13, lo=0.0, lo_open=True, unit="m", doc="l, height of b")
-    body_mass: float = _f(13.5, lo=0.0, lo_open=True, unit="kg", doc="m_c, upper body")
-    body_height: float = _f(0.73, lo=0.0, lo_open=True, unit="m", doc="h, height of c")
-    support_radius: float = _f(0.09, lo=0.0, lo_open=True, unit="m",
+    base_mass: float = _f(16.5, lo=0.0, lo_open=True, hi=1e4, unit="kg", doc="m_b, mobile base")
+    base_height: float = _f(0.13, lo=0.0, lo_open=True, hi=10.0, unit="m", doc="l, height of b")
+    body_mass: float = _f(13.5, lo=0.0, lo_open=True, hi=1e4, unit="kg", doc="m_c, upper body")
+    body_height: float = _f(0.73, lo=0.0, lo_open=True, hi=10.0, unit="m", doc="h, height of c")
+    support_radius: float = _f(0.09, lo=0.001, hi=5.0, unit="m",
                                doc="r, radius of D' (inradius of the wheel triangle D)")
-    body_reach_x: float = _f(0.1, lo=0.0, lo_open=True, unit="m", doc="k^x, half size of H")
-    body_reach_y: float = _f(0.1, lo=0.0, lo_open=True, unit="m", doc="k^y, half size of H")
-    gravity: float = _f(9.81, lo=0.0, lo_open=True, unit="m/s^2", doc="g")
+    body_reach_x: float = _f(0.1, lo=0.0, lo_open=True, hi=5.0, unit="m", doc="k^x, half size of H")
+    body_reach_y: float = _f(0.1, lo=0.0, lo_open=True, hi=5.0, unit="m", doc="k^y, half size of H")
+    gravity: float = _f(9.81, lo=0.1, hi=100.0, unit="m/s^2", doc="g")
 
     @property
     def total_mass(self) -> float:
