@@ -32,13 +32,17 @@ limits:
   yaw_acceleration: 4.0  # rad/s^2: choice (only used with yaw: follow_path)
 sim:
   kind: kinematic        # kinematic (exact model) | dynamic (lag, slip, noise, tipping)
-  seed: 0
-  dt: 0.005              # s: internal step of the dynamic plant
-  wheel_lag: 0.05        # s: choice, time constant of a stiff wheel velocity loop
+  seed: 0                # seed of the dynamic plant's numpy Generator (slip and encoder noise)
+  dt: 0.005              # s: internal step of the dynamic plant (T / 20; exact where linear)
+  wheel_lag: 0.02        # s: choice, a wheel velocity loop of ~8 Hz bandwidth; the closed loop
+                         # at T = 0.1 s degrades above ~0.03 s (README_sim, measured)
+  wheel_tracking_error: 0.03     # fraction: choice, the wheel loop settles 3 % short of its
+                                 # command (rolling friction); odometry sees it
   wheel_acceleration_limit: 4.0  # m/s^2: choice, above the controller's 1.7 (motor torque)
   body_stiffness: 12000.0        # N/m: choice, ~4.8 Hz with m_c = 13.5 kg (sqrt(k/m_c)/2pi)
   body_damping: 560.0            # N s/m: damping ratio ~0.7 (d = 2 zeta sqrt(k m_c))
   body_force_limit: 300.0        # N: choice, about 2.3 g on the upper body
-  slip: 0.02                     # fraction: choice, "slippage" (paper, Sec. I), small
-  slip_noise: 0.005              # m/s: choice, std of the ground velocity noise
+  slip: 0.02                     # fraction: choice, "slippage" (paper, Sec. I), small;
+                                 # odometry does not see it
+  slip_noise: 0.005              # m/s: choice, std of the ground velocity noise (per period)
   encoder_noise: 0.0005          # m: choice, std on the measured c - b (joint encoders)

@@ -120,8 +120,11 @@ class SimConfig:
     kind: Literal["kinematic", "dynamic"] = "kinematic"
     seed: int = _f(0, lo=0, hi=2**32 - 1, doc="seed of every random draw of the plant")
     dt: float = _f(0.005, lo=1e-4, hi=0.05, unit="s", doc="internal step of the dynamic plant")
-    wheel_lag: float = _f(0.05, lo=0.0, hi=2.0, unit="s",
+    wheel_lag: float = _f(0.02, lo=0.0, hi=2.0, unit="s",
                           doc="time constant of the wheel velocity loop (0: none)")
+    wheel_tracking_error: float = _f(0.03, lo=0.0, hi=0.5,
+                                     doc="fraction of the commanded velocity the wheel loop "
+                                     "falls short of in steady state; seen by odometry")
     wheel_acceleration_limit: float = _f(4.0, lo=0.0, hi=1000.0, unit="m/s^2",
                                          doc="largest wheel acceleration (0: unlimited)")
     body_stiffness: float = _f(12000.0, lo=0.0, hi=1e7, unit="N/m",
