@@ -395,8 +395,9 @@ class DynamicSimulator(Simulator):
     def _push_samples(self, times: np.ndarray) -> np.ndarray:
         """Push force (N) held over each internal step, from its value at the step's start."""
         out = np.zeros((len(times), 2))
+        eps = 1e-9  # s: times are sums of periods; a push at 0.52 s starts at 0.52 s
         for push in self.pushes:
-            active = (times >= push.start) & (times < push.start + push.duration)
+            active = (times >= push.start - eps) & (times < push.start + push.duration - eps)
             if active.any():
                 out[active] += push.force
         return out
