@@ -126,6 +126,13 @@ class Controller:
         self._last_finite = None
         self._reference_yaw = None
 
+    def continue_from(self, previous: Controller) -> None:
+        """Carry the loop state of ``previous`` over (a retuned controller, same run): the
+        open-loop prediction and the heading held in ``fixed`` yaw mode."""
+        self._predicted = previous._predicted
+        self._last_finite = previous._last_finite
+        self._reference_yaw = previous._reference_yaw
+
     def _planning_state(self, measured: RobotState) -> tuple[RobotState, bool]:
         """The state to plan from, and whether it is usable (finite)."""
         open_loop = self.config.controller.loop == "open"
