@@ -93,3 +93,20 @@ def test_hundred_thousand_periods_stream_with_bounded_memory(tmp_path) -> None:
     assert growth < 5 * 1024 * 1024, f"memory grew by {growth / 1e6:.1f} MB"
     with open(out) as f:
         assert sum(1 for _ in f) == 100_001
+
+
+def test_a_push_that_topples_the_robot_does_not_stop_the_loop(tmp_path) -> None:
+    """A 400 N shove for 0.4 s tips the dynamic robot over; the run goes on to the end."""
+    cfg = pm.with_overrides(pm.resolve_preset("paper_set1"), ["sim.kind=dynamic"])
+    path = pm.Path([[0, 0], [3, 0]], speed=0.5)
+    scenario = pm.Scenario("shove", path, 6.0, (pm.Push(1.0, 0.4, (0.0, 400.0)),))
+    log = pm.simulate(cfg, scenario, csv_path=tmp_path / "shove.csv")
+    c = log.columns
+    assert log.metrics.fell and log.metrics.periods == 61
+    fallen = c["fallen"].astype(bool)
+    first = int(np.argmax(fallen))
+    assert fallen[first:].all()  # stays fallen
+    assert c["tilt"].max() > 0.5
+    numbers = np.column_stack([c[k] for k in pm.CSV_COLUMNS if k != "qp_status"])
+    assert np.isfinite(numbers).all()
+    assert set(c["qp_status"]) <= {"solved", *FAILURE_STATUSES}
