@@ -1085,8 +1085,14 @@ def _draw_corner_inset(ax: Any, log: RunLog, compare: RunLog | None = None) -> N
     if corner is None or corner.time > t[-1]:
         return
     half = 0.32  # m, half width of the zoom
-    inner = corner.point + half * 0.45 * (corner.outgoing - corner.incoming)
-    inset = ax.inset_axes([0.03, 0.47, 0.52, 0.5])
+    c = log.columns
+    base = np.array([np.interp(corner.time, t, c["base_x"]),
+                     np.interp(corner.time, t, c["base_y"])])
+    if np.linalg.norm(base - corner.point) < 0.5 * half:  # at the corner: frame both
+        inner = corner.point + half * 0.45 * (corner.outgoing - corner.incoming)
+    else:  # the base cuts the corner far inside: follow the base
+        inner = base
+    inset = ax.inset_axes([0.09, 0.47, 0.5, 0.5])
     _draw_paths(inset, log, compare, legend=False)
     rows = sorted({int(np.argmin(np.abs(t - (corner.time + dt)))) for dt in (-0.3, 0.0, 0.3)})
     _draw_shapes(inset, log, rows[1:2], label=False, annotate=False)
@@ -1136,6 +1142,7 @@ def _draw_time_plots(axes: list[Any], log: RunLog, compare: RunLog | None = None
     for s in (1, -1):
         a2.axhline(s * bound, color=COLORS["octagon"], ls="--", lw=1.0,
                    label="D'' bound on x, y (3r~)" if s == 1 else None)
+    a2.set_ylim(*_symmetric_limits(rel, bound))
     a2.set_ylabel("CoP - base (m)")
     a2.set_title(f"CoP relative to the base: max octagon ratio {m.max_cop_octagon_ratio:.2f}, "
                  f"min margin to D {_fmt_m(m.min_support_margin)}", fontsize=9)
@@ -1149,6 +1156,7 @@ def _draw_time_plots(axes: list[Any], log: RunLog, compare: RunLog | None = None
         if ky != kx:
             a3.axhline(s * ky, color=COLORS["H"], ls=":", lw=1.0,
                        label=f"H bound y (+-{ky:g})" if s == 1 else None)
+    a3.set_ylim(*_symmetric_limits(off, max(kx, ky)))
     a3.set_ylabel("c - b, base frame (m)")
     a3.set_xlabel("t (s)")
     a3.set_title(f"upper body relative to the base: max |c - b| {_fmt_m(m.max_body_offset)}",
@@ -1161,6 +1169,13 @@ def _draw_time_plots(axes: list[Any], log: RunLog, compare: RunLog | None = None
     for when, text in marks:
         a3.annotate(text, (when, a3.get_ylim()[0]), fontsize=7, color="0.3",
                     xytext=(3, 3), textcoords="offset points")
+
+
+def _symmetric_limits(values: np.ndarray, bound: float) -> tuple[float, float]:
+    """y limits showing the bounds +-``bound`` and all the (finite) data, with a margin."""
+    finite = values[np.isfinite(values)]
+    top = max(bound, float(np.abs(finite).max()) if finite.size else 0.0) * 1.15
+    return -top, top
 
 
 def _marks(log: RunLog) -> list[tuple[float, str]]:
@@ -1278,16 +1293,21 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
         margin = [lg.metrics.min_support_margin * 1000 for _, lg in runs]
         overall = [lg.metrics.max_cop_octagon_ratio for _, lg in runs]
         turn = [phase_ratios(lg).turn for _, lg in runs]
-        a1.plot(rms, margin, marker + "-", color=color, label=name)
+        a1.semilogx(rms, margin, marker + "-", color=color, label=name)
+        side = 1 if zeta == 0.5 else -1  # the series' labels on opposite sides
         for a, x, y in zip(alphas, rms, margin, strict=True):
-            a1.annotate(f"{a:g}", (x, y), xytext=(4, 3), textcoords="offset points",
-                        fontsize=7, color=color)
+            a1.annotate(f"{a:g}", (x, y), xytext=(6 * side, -3), textcoords="offset points",
+                        fontsize=7, color=color, ha="left" if side > 0 else "right")
         a2.semilogx(alphas, rms, marker + "-", color=color, label=name)
         a3.semilogx(alphas, overall, marker + "-", color=color, label=f"{name}, whole run")
         a3.semilogx(alphas, turn, marker + "--", color=color, mfc="none",
                     label=f"{name}, within {TURN_WINDOW:g} s of the corner")
     a3.set_ylim(-0.05, 1.3)
-    a1.set_xlabel("tracking RMS (mm)")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    a1.xaxis.set_major_formatter(ScalarFormatter())
+    a1.xaxis.set_minor_formatter(NullFormatter())
+    a1.set_xlabel("tracking RMS (mm, log scale)")
     a1.set_ylabel("min CoP margin to D (mm)")
     a1.set_title("trade-off curve (point labels: alpha_3)", fontsize=9)
     a2.set_xlabel("alpha_3")
@@ -1385,12 +1405,13 @@ def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
             _unavailable(ax, gone)
     else:
         lc, lo, uc, uo = (r.logs[k] for k in keys)
-        _draw_top_view(a0, lc, lo, "open loop", instants=False)
-        a0.set_title("top view: closed loop (blue), open loop (grey)", fontsize=9)
         for lg, unp, color, name in ((lc, uc, "tab:blue", "closed loop"),
                                      (lo, uo, "tab:red", "open loop")):
             t = lg.columns["t"]
             tag = " (fell)" if lg.metrics.fell else ""
+            a0.plot(t, lg.columns["base_y"] * 1000, color=color, lw=1.5, label=f"base, {name}")
+            a0.plot(t, lg.columns["body_y"] * 1000, color=color, lw=1.0, ls="--",
+                    label=f"upper body, {name}")
             a1.plot(t, tracking_errors(lg) * 1000, color=color, lw=1.5, label=name + tag)
             a1.plot(unp.columns["t"], tracking_errors(unp) * 1000, color=color, lw=0.8,
                     ls="--", label=f"{name}, no pushes")
@@ -1398,7 +1419,11 @@ def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
             a2.plot(t[: len(dev)], dev * 1000, color=color, lw=1.5, label=name + tag)
             a3.plot(t, support_margins(lg) * 1000, color=color, lw=1.3, label=name + tag)
         a3.axhline(0.0, color="k", lw=1.0, label="edge of D (tipping)")
-        for ax in (a1, a2, a3):
+        a0.plot(lc.columns["t"], lc.columns["ref_y"] * 1000, ":", color="0.3", lw=1.0,
+                label="reference")
+        a0.set_ylabel("y (mm)")
+        a0.set_title("sideways positions (the reference runs along x at y = 0)", fontsize=9)
+        for ax in (a0, a1, a2, a3):
             for p in lc.scenario.pushes:
                 if p.start <= lc.duration:
                     ax.axvspan(p.start, p.start + p.duration, color="0.7", alpha=0.6)
@@ -1498,7 +1523,12 @@ def render_markdown(exps: list[Experiment], r: Results, claims: list[Claim], qui
         "sets (the paper gives no value; see configs/paper_set1.yaml); the CoP octagon D'' "
         "is in the world's axes; yaw is fixed, as in the paper. Runs on the *kinematic* "
         "plant integrate the controller's own model exactly; the *dynamic* plant adds wheel "
-        "lag, slip, compliance, noise and tipping.",
+        "lag, slip, compliance, noise and tipping (seeded: the report is reproducible).",
+        "",
+        "How the turn is measured: the references start at full speed from rest, so the "
+        "largest CoP ratio of a whole run can come from its start (its time is given); "
+        f"claims about a turn use the rows within {TURN_WINDOW:g} s of the time the "
+        "reference reaches the corner. Table: whole runs.",
         "",
         f"Claims: {counts[True]} reproduced, {counts[False]} not reproduced, "
         f"{counts[None]} not checked (runs missing).",
