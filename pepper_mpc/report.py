@@ -246,6 +246,11 @@ def experiments(quick: bool = False) -> list[Experiment]:
                      "high_speed", dyn, _quick_duration("high_speed", quick)),
              RunSpec("high_speed_1mass_dynamic", "1-mass, dynamic plant", "paper_one_mass",
                      "high_speed", dyn, _quick_duration("high_speed", quick)),
+             RunSpec("high_speed_2mass_realistic", "2-mass, realistic plant", "realistic",
+                     "high_speed", (), _quick_duration("high_speed", quick)),
+             RunSpec("high_speed_1mass_realistic", "1-mass, realistic plant", "realistic",
+                     "high_speed", ("controller.model=one_mass",),
+                     _quick_duration("high_speed", quick)),
              RunSpec("high_speed_2mass_kinematic", "2-mass, kinematic plant", "paper_set1",
                      "high_speed", (), _quick_duration("high_speed", quick)),
              RunSpec("high_speed_1mass_kinematic", "1-mass, kinematic plant",
@@ -805,25 +810,38 @@ def claims_zeta(r: Results, exp: Experiment) -> list[Claim]:
     ]
 
 
+#: The plants of the high-speed experiment: key suffix and words.
+HIGH_SPEED_PLANTS = (("dynamic", "the dynamic plant (default sim values)"),
+                     ("realistic", "the realistic plant (configs/realistic.yaml)"))
+
+
+def _balance_words(m: Any) -> str:
+    if m.fell:
+        return "fell"
+    return "tipped without falling" if m.min_support_margin < 0 else "kept all wheels down"
+
+
 def claims_high_speed(r: Results) -> list[Claim]:
     paper_a = "at high speed the 1-mass model loses balance, the 2-mass model keeps it"
     paper_b = ("on a plant identical to the model both keep the CoP inside D'' (1-mass: hard "
                "constraints)")
     out = []
-    keys = ["high_speed_2mass_dynamic", "high_speed_1mass_dynamic"]
-    gone = _missing(r, keys)
-    if gone:
-        out.append(_not_checked("high_speed.dynamic", "high_speed", paper_a, gone))
-    else:
+    for plant, words in HIGH_SPEED_PLANTS:
+        keys = [f"high_speed_2mass_{plant}", f"high_speed_1mass_{plant}"]
+        gone = _missing(r, keys)
+        key = f"high_speed.{plant}"
+        if gone:
+            out.append(_not_checked(key, "high_speed", f"{paper_a} ({plant} plant)", gone))
+            continue
         m2, m1 = (r.logs[k].metrics for k in keys)
         holds = m1.fell and not m2.fell
         weaker = "smaller" if m1.min_support_margin < m2.min_support_margin else "not smaller"
         out.append(Claim(
-            "high_speed.dynamic", "high_speed", paper_a, holds,
-            f"on the dynamic plant the 1-mass robot {'fell' if m1.fell else 'did not fall'} "
-            f"and the 2-mass robot {'fell' if m2.fell else 'did not fall'}; minimum margin to D "
-            f"{_fmt_m(m1.min_support_margin)} (1-mass, {weaker}) against "
-            f"{_fmt_m(m2.min_support_margin)} (2-mass)."))
+            key, "high_speed", f"{paper_a} ({plant} plant)", holds,
+            f"on {words} the 1-mass robot {_balance_words(m1)} and the 2-mass robot "
+            f"{_balance_words(m2)}; minimum margin to D {_fmt_m(m1.min_support_margin)} "
+            f"(1-mass, {weaker}) against {_fmt_m(m2.min_support_margin)} (2-mass); QP "
+            f"failures {m1.qp_failures} and {m2.qp_failures}."))
     keys = ["high_speed_2mass_kinematic", "high_speed_1mass_kinematic"]
     gone = _missing(r, keys)
     if gone:
@@ -1327,68 +1345,58 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
 
 
 def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
-    """Top views of the four high-speed runs and their CoP margins to D over time."""
+    """Top views of the high-speed runs (one per plant) and their CoP margins to D and
+    octagon ratios over time."""
     Figure = _matplotlib()
-    fig = Figure(figsize=(15, 9), layout="constrained")
-    gs = fig.add_gridspec(2, 3, height_ratios=[1.25, 1.0])
-    keys = [s.key for s in exp.runs]
+    fig = Figure(figsize=(16, 9.5), layout="constrained")
+    gs = fig.add_gridspec(2, 3, height_ratios=[1.1, 1.0])
     labels = {s.key: s.label for s in exp.runs}
-    tops = [fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])]
-    pairs = [("high_speed_2mass_dynamic", "high_speed_1mass_dynamic"),
-             ("high_speed_2mass_kinematic", "high_speed_1mass_kinematic")]
-    for ax, (k2, k1) in zip(tops, pairs, strict=True):
+    plants = [p for p, _ in HIGH_SPEED_PLANTS] + ["kinematic"]
+    line = {"dynamic": "-", "realistic": "--", "kinematic": ":"}
+    for i, plant in enumerate(plants):
+        ax = fig.add_subplot(gs[0, i])
+        k2, k1 = f"high_speed_2mass_{plant}", f"high_speed_1mass_{plant}"
         l2, l1 = r.get(k2), r.get(k1)
         if l2 is None or l1 is None:
             _unavailable(ax, r.missing.get(k2) or r.missing.get(k1) or "not run")
-            ax.set_title(f"{labels[k2]} / {labels[k1]}", fontsize=9)
+            ax.set_title(f"{plant} plant", fontsize=9)
             continue
-        _draw_top_view(ax, l2, l1, labels[k1], instants=False)
+        _draw_top_view(ax, l2, l1, "1-mass", instants=False)
         for lg in (l2, l1):
             if lg.metrics.fell:
                 k = int(np.argmax(lg.columns["fallen"] > 0))
                 ax.plot(lg.columns["base_x"][k], lg.columns["base_y"][k], "*", ms=14,
                         color="tab:red", label="fell here")
-        ax.set_title(f"{labels[k2]} (blue) and {labels[k1]} (grey)", fontsize=9)
-    info = fig.add_subplot(gs[0, 2])
-    info.axis("off")
-    lines = []
-    for k in keys:
-        lg = r.get(k)
-        if lg is None:
-            lines.append(f"{labels[k]}: not run")
-            continue
-        m = lg.metrics
-        lines.append(f"{labels[k]}:\n  fell {m.fell}, min margin {_fmt_m(m.min_support_margin)},"
-                     f"\n  max ratio {m.max_cop_octagon_ratio:.2f}, RMS {_fmt_m(m.tracking_rms)}")
-    info.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9)
+        ax.legend(fontsize=7, loc="lower right")
+        ax.set_title(f"{plant} plant: 2-mass (blue) {_balance_words(l2.metrics)}, min margin "
+                     f"{_fmt_m(l2.metrics.min_support_margin)};\n1-mass (grey) "
+                     f"{_balance_words(l1.metrics)}, min margin "
+                     f"{_fmt_m(l1.metrics.min_support_margin)}", fontsize=9)
     am = fig.add_subplot(gs[1, :2])
     ar = fig.add_subplot(gs[1, 2])
-    styles = {"high_speed_2mass_dynamic": ("tab:blue", "-"),
-              "high_speed_1mass_dynamic": ("tab:red", "-"),
-              "high_speed_2mass_kinematic": ("tab:blue", ":"),
-              "high_speed_1mass_kinematic": ("tab:red", ":")}
-    for k in keys:
-        lg = r.get(k)
-        if lg is None:
-            continue
-        color, ls = styles[k]
-        am.plot(lg.columns["t"], support_margins(lg) * 1000, color=color, ls=ls, lw=1.3,
-                label=labels[k])
-        ar.plot(lg.columns["t"], octagon_ratios(lg), color=color, ls=ls, lw=1.3,
-                label=labels[k])
+    for plant in plants:
+        for model, color in (("2mass", "tab:blue"), ("1mass", "tab:red")):
+            key = f"high_speed_{model}_{plant}"
+            lg = r.get(key)
+            if lg is None:
+                continue
+            am.plot(lg.columns["t"], support_margins(lg) * 1000, color=color,
+                    ls=line[plant], lw=1.2, label=labels[key])
+            ar.plot(lg.columns["t"], octagon_ratios(lg), color=color, ls=line[plant],
+                    lw=1.0, label=labels[key])
     am.axhline(0.0, color="k", lw=1.0, label="edge of D (tipping)")
     am.set_xlabel("t (s)")
     am.set_ylabel("CoP margin to D (mm)")
-    am.set_title("CoP margin to the support triangle D", fontsize=9)
+    am.set_title("CoP margin to the support triangle D (negative: tipping)", fontsize=9)
     ar.axhline(1.0, color=COLORS["octagon"], ls="--", lw=1.0, label="D'' boundary")
     ar.set_xlabel("t (s)")
     ar.set_ylabel("CoP octagon ratio")
     ar.set_title("CoP octagon ratio", fontsize=9)
     for ax in (am, ar):
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle("High speed (1.3 m/s, sharp turns): 1-mass against 2-mass model (Sec. IV text)",
-                 fontsize=12)
+        ax.legend(fontsize=7, ncol=2 if ax is am else 1)
+    fig.suptitle("High speed (1.3 m/s, sharp turns): 1-mass against 2-mass model on three "
+                 "plants (Sec. IV text)", fontsize=12)
     _save(fig, path)
 
 

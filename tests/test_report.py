@@ -271,10 +271,14 @@ def test_fig8_open_loop_drift_verdict_matches_the_runs(quick) -> None:
 @needs_dynamic
 def test_high_speed_verdicts_match_the_runs(quick) -> None:
     d = QUICK["high_speed"]
+    fell = lambda lg: bool(lg.columns["fallen"].max() > 0)  # noqa: E731
     two = run("paper_set1", "high_speed", "sim.kind=dynamic", duration=d)
     one = run("paper_one_mass", "high_speed", "sim.kind=dynamic", duration=d)
-    fell = lambda lg: bool(lg.columns["fallen"].max() > 0)  # noqa: E731
     assert verdict(quick[1], "high_speed.dynamic") is (fell(one) and not fell(two))
+    two = run("realistic", "high_speed", duration=d)
+    one = run("realistic", "high_speed", "controller.model=one_mass", duration=d)
+    assert one.config.sim.kind == "dynamic" and one.config.controller.model == "one_mass"
+    assert verdict(quick[1], "high_speed.realistic") is (fell(one) and not fell(two))
     for preset in ("paper_set1", "paper_one_mass"):
         kin = run(preset, "high_speed", duration=d)
         assert ratio_by_hand(kin).max() <= 1.0 + 1e-6 and not fell(kin)
