@@ -59,16 +59,20 @@ def run_for(sim: DynamicSimulator, seconds: float, command: Command | None = Non
     # D turns with the yaw: at yaw = pi the front edge faces -x.
     ((-1.0, 0.0), math.pi, 30.0 * 0.09 / 13.5, 0),
 ])
-def test_static_com_beyond_an_edge_falls_and_inside_stays(direction, yaw, threshold, edge):
+@pytest.mark.parametrize("fast", [True, False])
+def test_static_com_beyond_an_edge_falls_and_inside_stays(direction, yaw, threshold, edge,
+                                                          fast):
     """Hand threshold o* (m) of the body offset for the CoM to reach the edge; 5 % inside
     stays down for 3 s, 5 % beyond falls over that edge and ends lying (pi/2)."""
     d = np.array(direction)
     inside = plant()
+    inside.fast_path = fast
     inside.reset(at_rest(0.95 * threshold * d, yaw))
     run_for(inside, 3.0)
     state = inside.truth()
     assert state.tilt == 0.0 and state.tilt_edge == -1 and not state.fallen
     beyond = plant()
+    beyond.fast_path = fast
     beyond.reset(at_rest(1.05 * threshold * d, yaw))
     run_for(beyond, 3.0)
     state = beyond.truth()
@@ -96,11 +100,16 @@ def test_tipping_from_rest_matches_the_linearised_cosh_solution():
     assert omega == pytest.approx(3.885, abs=1e-3)  # the hand value (rad/s)
     sim = plant()
     sim.reset(at_rest((o, 0.0)))
+    slow = plant()
+    slow.fast_path = False
+    slow.reset(at_rest((o, 0.0)))
     for k in range(1, 7):
+        slow.step(hold(0.1))
         sim.step(hold(0.1))
         phi = sim.truth().tilt + alpha
         expected = alpha * math.cosh(omega * 0.1 * k)
         assert phi == pytest.approx(expected, rel=5e-3), k
+        assert slow.truth().tilt == pytest.approx(sim.truth().tilt, abs=1e-12)
 
 
 def test_a_push_beyond_the_gravity_moment_tips_and_the_robot_lands_back():

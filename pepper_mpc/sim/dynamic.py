@@ -101,11 +101,12 @@ inradius of the support triangle D, ``g`` gravity. Horizontal vectors are world 
    commanded offset velocity; the command polynomials and the noise ramp are states with
    zero last derivative, the push ``F`` is held over each internal step), so each step is
    ``z+ = expm(A dt) z`` exactly. The matrix exponentials are computed once per ``dt``.
-   *Fast path*: when no limit is active, no push changes within an internal step and the
-   CoP stays in D over the period, the whole period is one precomputed matrix product
-   (the states at each internal step are linear in ``z_0`` and the push samples), exactly
-   equal to stepping. Otherwise the period is stepped internally from the first internal
-   step that needs it, with the limits, tipping and landing decided per internal step.
+   The linear states do not depend on the tilt (the tilt does not feed back into the
+   wheels or the servo), so while no limit is active the whole period is one precomputed
+   matrix product (the states and the tilt's forcing at every internal step are linear in
+   ``z_0`` and the push samples), exactly equal to stepping; the tilt is then integrated
+   along that forcing. From the first internal step at which a limit is active, the period
+   is stepped one internal step at a time, the modes decided at each step's start.
 
 The true positions reported while tilted are the tilted ones (horizontal projections of
 the rotated masses), so drawings and the CSV show the tilt. Every random draw comes from
@@ -247,8 +248,21 @@ class _Discretisation:
         cop_rel = (p.mc * p.g * S[:, O] - (p.mb * p.l + p.mc * p.h) * base_acc
                    - p.mc * p.h * body_acc + p.h * push_now) / (p.M * p.g)
         servo = p.k * (S[:, R] - S[:, O]) + p.d * (S[:, Q0] - S[:, OV])
-        # One matrix for the period: final state, then per-step checks.
-        self.period = np.vstack([starts[n], cop_rel, wheel_acc, servo])
+        # The tilt's forcing at the end of each internal step (push F_i still held).
+        E = starts[1:]
+        body_acc_end = np.einsum("s,nsk->nk", G[OV, :REDUCED], E) + G[OV, F] * push_now
+        base_acc_end = ((1.0 - p.slip) * (np.einsum("s,nsk->nk", G[W, :REDUCED], E)
+                                          + G[W, F] * push_now) + E[:, N1])
+        # One matrix for the period: the final state, then per-internal-step outputs.
+        blocks = {"final": starts[n], "cop_rel": cop_rel, "wheel_acc": wheel_acc,
+                  "servo": servo, "o": S[:, O], "base_acc": base_acc, "body_acc": body_acc,
+                  "o_end": E[:, O], "base_acc_end": base_acc_end, "body_acc_end": body_acc_end}
+        self.rows: dict[str, slice] = {}
+        at = 0
+        for name, block in blocks.items():
+            self.rows[name] = slice(at, at + block.shape[0])
+            at += block.shape[0]
+        self.period = np.vstack(list(blocks.values()))
         self.period.flags.writeable = False
         self.starts = starts
         Y = self.phi(0.0, wheel, "rigid")  # the yaw column: no slip, no push, no offset
@@ -342,41 +356,53 @@ class DynamicSimulator(Simulator):
             z[O], z[OV] = z[R], z[Q0]
         times = self.time + disc.h * np.arange(n)
         pushes = self._push_samples(times)
-        first = 0
-        if self.fast_path and not self.fallen and self.tilt_edge < 0:
-            first = self._fast(disc, pushes)
-        if first < n:
-            self._stepped(disc, pushes, first)
+        if self.fallen:
+            for i in range(n):
+                self._fall_step(disc.h, pushes[i])
+        else:
+            first = self._fast(disc, pushes) if self.fast_path else 0
+            if first < n:
+                self._stepped(disc, pushes, first)
         self.time += T
         z, zy = self.z, self.zy
-        z[N0], z[N1] = knot, 0.0
+        z[N0], z[N1] = (0.0, 0.0) if self.fallen else (knot, 0.0)
         self._encoder = self._draw(p.encoder_noise)
         self._acc_cache = None
 
     def measure(self) -> RobotState:
+        """Odometry (base: integral of w, w, w'), encoders (body: odometry base plus the
+        offset with its noise; offset rates exact) and the odometry yaw."""
         z, zy = self.z, self.zy
         wheel_acc, _, body_acc = self._accelerations()
-        base = np.stack([z[OD], z[W], wheel_acc])
-        body = np.stack([z[OD] + z[O] + self._encoder, z[W] + z[OV], wheel_acc + body_acc])
+        base = np.empty((3, 2))
+        body = np.empty((3, 2))
+        base[0], base[1], base[2] = z[OD], z[W], wheel_acc
+        body[0] = z[OD] + z[O] + self._encoder
+        body[1] = z[W] + z[OV]
+        body[2] = wheel_acc + body_acc
         return RobotState(base=base, body=body, yaw=float(zy[OD]), yaw_rate=float(zy[W]))
 
     def truth(self) -> PlantState:
+        """The true state; positions tilted (horizontal projections) while the robot tips."""
         p, z = self.p, self.z
         _, base_acc, body_acc = self._accelerations()
         force = self.push_force(self.time)
-        base_vel = (1.0 - p.slip) * z[W] + z[N0]
-        if self.fallen:
-            base_vel, base_acc = np.zeros(2), np.zeros(2)
-        base = np.stack([z[B], base_vel, base_acc])
-        body = np.stack([z[B] + z[O], base_vel + z[OV], base_acc + body_acc])
+        base = np.empty((3, 2))
+        body = np.empty((3, 2))
+        base[0] = z[B]
+        base[1] = 0.0 if self.fallen else (1.0 - p.slip) * z[W] + z[N0]
+        base[2] = base_acc
+        body[0] = z[B] + z[O]
+        body[1] = base[1] + z[OV]
+        body[2] = base_acc + body_acc
         rel = (p.mc * p.g * z[O] - (p.mb * p.l + p.mc * p.h) * base_acc
-               - p.mc * p.h * body_acc + p.h * force) / (p.M * p.g)
+               - p.mc * p.h * body_acc + p.h * force) * (1.0 / (p.M * p.g))
         cop = z[B] + rel
         if self.tilt_edge >= 0:
             normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
-            base = base + self._tilt_offsets(-p.r, p.l, normal)
+            base += self._tilt_offsets(-p.r, p.l, normal)
             u_c = float(normal @ z[O]) - p.r
-            body = body + self._tilt_offsets(u_c, p.h, normal)
+            body += self._tilt_offsets(u_c, p.h, normal)
         return PlantState(time=self.time, base=base, body=body, yaw=float(self.zy[B]),
                           yaw_rate=float(self.zy[W]), cop=cop, push_force=force,
                           tilt=self.tilt, tilt_edge=self.tilt_edge, fallen=self.fallen)
@@ -403,28 +429,45 @@ class DynamicSimulator(Simulator):
         return out
 
     def _fast(self, disc: _Discretisation, pushes: np.ndarray) -> int:
-        """The period as one product; returns the first internal step that needs stepping
-        (``n`` when none does, the state then being the period's end)."""
-        p, n = self.p, disc.n
+        """The period's linear states as one product, the tilt integrated along them.
+
+        Exact as long as no limit is active: the linear states do not depend on the tilt.
+        Returns the first internal step that needs :meth:`_stepped` (a limit is active
+        there), ``n`` when none does; the state is then advanced to that step's start.
+        """
+        p, n, rows = self.p, disc.n, disc.rows
         if disc.nominal[0] == "follow":
             if p.a_max > 0.0 and (np.any(self.z[W] != p.wheel_gain * self.z[U0])):
                 return 0
             self.z[W] = p.wheel_gain * self.z[U0]
         X = np.vstack([self.z[:REDUCED], pushes])
         Y = disc.period @ X
-        yaw = disc.yaw_at_starts @ self.zy
-        cop_rel = Y[REDUCED:REDUCED + n]
-        cos, sin = np.cos(yaw[:, None] + _EDGE_ANGLES), np.sin(yaw[:, None] + _EDGE_ANGLES)
-        margin = (cos * cop_rel[:, :1] + sin * cop_rel[:, 1:]).max(axis=1) - p.r
-        bad = margin > 0.0
+        first = n
         if p.a_max > 0.0:
-            acc = Y[REDUCED + n:REDUCED + 2 * n]
-            bad |= np.einsum("ij,ij->i", acc, acc) > p.a_max * p.a_max
+            acc = Y[rows["wheel_acc"]]
+            over = np.einsum("ij,ij->i", acc, acc) > p.a_max * p.a_max
+            if over.any():
+                first = int(np.argmax(over))
         if p.f_max > 0.0 and not p.rigid:
-            bad |= (np.abs(Y[REDUCED + 2 * n:]) > p.f_max).any(axis=1)
-        first = int(np.argmax(bad)) if bad.any() else n
+            over = (np.abs(Y[rows["servo"]]) > p.f_max).any(axis=1)
+            if over[:first].any():
+                first = int(np.argmax(over))
+        yaw = disc.yaw_at_starts @ self.zy
+        angles = yaw[:, None] + _EDGE_ANGLES
+        cos, sin = np.cos(angles), np.sin(angles)
+        cop_rel = Y[rows["cop_rel"]]
+        margins = cos * cop_rel[:, :1] + sin * cop_rel[:, 1:] - p.r  # (n, 3)
+        if self.tilt_edge >= 0 or bool((margins[:first] > 0.0).any()):
+            fell_at = self._tilt_along(disc, Y, pushes, margins, cos, sin, first)
+            if fell_at is not None:  # fallen inside the period: freeze from there
+                self.z[:REDUCED] = disc.starts[fell_at + 1] @ X
+                self.zy = disc.yaw_maps[fell_at + 1] @ self.zy
+                self._fall_step(disc.h, pushes[fell_at], rotate=False)
+                for i in range(fell_at + 1, n):
+                    self._fall_step(disc.h, pushes[i])
+                return n
         if first == n:
-            self.z[:REDUCED] = Y[:REDUCED]
+            self.z[:REDUCED] = Y[rows["final"]]
             self.zy = disc.yaw_final @ self.zy
             self._wheel_mode = disc.nominal[0]
             self._servo_modes = [disc.nominal[1]] * 2
@@ -433,6 +476,32 @@ class DynamicSimulator(Simulator):
             self.z[:REDUCED] = disc.starts[first] @ X
             self.zy = disc.yaw_maps[first] @ self.zy
         return first
+
+    def _tilt_along(self, disc: _Discretisation, Y: np.ndarray, pushes: np.ndarray,
+                    margins: np.ndarray, cos: np.ndarray, sin: np.ndarray, stop: int
+                    ) -> int | None:
+        """Onset, RK4 tilt, landing and falling over internal steps ``0..stop-1``, the
+        forcing read from the period's product ``Y``. Returns the internal step in which
+        the robot fell, or None."""
+        rows = disc.rows
+        o, o_end = Y[rows["o"]], Y[rows["o_end"]]
+        a, a_end = Y[rows["base_acc"]], Y[rows["base_acc_end"]]
+        q, q_end = Y[rows["body_acc"]], Y[rows["body_acc_end"]]
+        for i in range(stop):
+            if self.tilt_edge < 0:
+                edge = int(np.argmax(margins[i]))
+                if not margins[i, edge] > 0.0:
+                    continue
+                self.tilt_edge, self.tilt, self.tilt_rate = edge, 0.0, 0.0
+            normal = np.array([cos[i, self.tilt_edge], sin[i, self.tilt_edge]])
+            f_n = float(pushes[i] @ normal)
+            start = (float(o[i] @ normal), float(a[i] @ normal), float(q[i] @ normal), f_n)
+            end = (float(o_end[i] @ normal), float(a_end[i] @ normal),
+                   float(q_end[i] @ normal), f_n)
+            self._tilt_step(disc.h, start, end)
+            if self.fallen:
+                return i
+        return None
 
     def _modes(self, disc: _Discretisation, push: np.ndarray) -> None:
         """Decide the wheel and servo modes of the coming internal step (sets held states)."""
@@ -512,20 +581,28 @@ class DynamicSimulator(Simulator):
                 continue
             self._modes(disc, pushes[i])
             start = self._forcing(disc, pushes[i])
+            yaw = float(self.zy[B])
+            normals = triangle_edge_normals(yaw)
             if self.tilt_edge < 0:
-                normals = triangle_edge_normals(float(self.zy[B]))
                 margins = normals @ start[3] - p.r
                 if margins.max() > 0.0:
                     self.tilt_edge, self.tilt, self.tilt_rate = int(np.argmax(margins)), 0.0, 0.0
             # The linear states, exactly for this step's modes.
             z = self.z
-            for axis in range(2):
-                z[:, axis] = disc.phi(p.slip, self._wheel_mode, self._servo_modes[axis]) @ z[
-                    :, axis]
+            modes = self._servo_modes
+            if modes[0] == modes[1]:
+                z[:] = disc.phi(p.slip, self._wheel_mode, modes[0]) @ z
+            else:
+                for axis in range(2):
+                    z[:, axis] = disc.phi(p.slip, self._wheel_mode, modes[axis]) @ z[:, axis]
             self.zy = disc.phi(0.0, disc.nominal[0], "rigid") @ self.zy
             if self.tilt_edge >= 0:
+                normal = normals[self.tilt_edge]
                 end = self._forcing(disc, pushes[i])
-                self._tilt_step(h, start, end)
+                s, e = start @ normal, end @ normal  # o, b'', o'', cop - b, F (along n)
+                self._tilt_step(h, (s[0], s[1], s[2], s[4]), (e[0], e[1], e[2], e[4]))
+                if self.fallen:
+                    self._fall_step(h, pushes[i], rotate=False)
 
     def _forcing(self, disc: _Discretisation, push: np.ndarray) -> np.ndarray:
         """(5, 2): offset o, base acceleration b'', offset acceleration o'', CoP relative to
@@ -534,7 +611,7 @@ class DynamicSimulator(Simulator):
         _, base_acc, body_acc = self._derivatives(disc, z)
         rel = (p.mc * p.g * z[O] - (p.mb * p.l + p.mc * p.h) * base_acc
                - p.mc * p.h * body_acc + p.h * push) / (p.M * p.g)
-        return np.stack([z[O], base_acc, body_acc, rel, push])
+        return np.array([z[O], base_acc, body_acc, rel, push])
 
     def _tilt_rhs(self, psi: float, u_c: float, a_n: float, oacc_n: float, f_n: float
                   ) -> float:
@@ -548,19 +625,19 @@ class DynamicSimulator(Simulator):
         torque = gravity + f_n * zc - a_n * (p.mb * zb + p.mc * zc) - p.mc * p.h * oacc_n
         return torque / inertia
 
-    def _tilt_step(self, h: float, start: np.ndarray, end: np.ndarray) -> None:
-        """RK4 on the tilt over one internal step, forcing interpolated linearly."""
-        p = self.p
-        normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
-        s = start @ normal  # (5,): o_n, a_n, o''_n, cop_n, F_n
-        e = end @ normal
+    def _tilt_step(self, h: float, start: tuple, end: tuple) -> None:
+        """RK4 on the tilt over one internal step; ``start`` and ``end`` are (o_n, b''_n,
+        o''_n, F_n) along the edge's normal, interpolated linearly in between."""
+        r = self.p.r
+        o0, a0, q0, f0 = start
+        do, da, dq, df = end[0] - o0, end[1] - a0, end[2] - q0, end[3] - f0
 
         def f(frac: float, psi: float) -> float:
-            x = s + frac * (e - s)
-            return self._tilt_rhs(psi, x[0] - p.r, x[1], x[2], x[4])
+            return self._tilt_rhs(psi, o0 + frac * do - r, a0 + frac * da, q0 + frac * dq,
+                                  f0 + frac * df)
 
         self._rk4(f, h)
-        self._after_tilt(e[0] - p.r)
+        self._after_tilt(end[0] - r)
 
     def _rk4(self, f, h: float) -> None:
         y, v = self.tilt, self.tilt_rate
@@ -584,13 +661,16 @@ class DynamicSimulator(Simulator):
         if self.fallen and self.tilt >= LYING_TILT:
             self.tilt, self.tilt_rate, self.tilt_acc = LYING_TILT, 0.0, 0.0
 
-    def _fall_step(self, h: float, push: np.ndarray) -> None:
-        """A fallen robot: wheels stopped, body frozen, rotating about the edge to the floor."""
+    def _fall_step(self, h: float, push: np.ndarray, rotate: bool = True) -> None:
+        """A fallen robot: wheels stopped, body frozen, rotating about the edge to the floor
+        (``rotate=False`` only freezes, for the step in which it fell)."""
         p, z = self.p, self.z
         z[W] = z[WH] = z[OV] = 0.0
         z[N0] = z[N1] = 0.0
         z[R] = z[O]
-        if self.tilt_edge < 0 or self.tilt >= LYING_TILT:
+        self.zy[W] = 0.0
+        self._wheel_mode = "hold"
+        if not rotate or self.tilt_edge < 0 or self.tilt >= LYING_TILT:
             return
         normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
         u_c = float(normal @ z[O]) - p.r
