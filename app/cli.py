@@ -1,0 +1,172 @@
+"""``pepper-mpc dashboard``: the live tuning dashboard on a viser server.
+
+It prints the URL it really got (a line beginning ``http://``; viser moves to the next port
+when the asked one is busy), serves the page, runs the MPC loop in real time and stops on
+Ctrl-C or after ``--max-seconds``. The default host is loopback; any other host is warned
+about on stderr (the page has no authentication and can write presets).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import math
+import sys
+import time
+from pathlib import Path
+
+#: Default folder of the user's presets.
+DEFAULT_PRESETS_DIR = Path("~/.config/pepper-mpc/presets")
+#: Frame rate of the scene (Hz).
+FRAME_RATE = 30.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The dashboard's options (called by ``pepper_mpc.cli``)."""
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1, this machine only)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="port (default 8080; the next free one if busy; 0: any free)")
+    parser.add_argument("--presets-dir", default=str(DEFAULT_PRESETS_DIR), metavar="DIR",
+                        help=f"folder of your presets (default {DEFAULT_PRESETS_DIR})")
+    parser.add_argument("--preset", default="default", metavar="NAME_OR_PATH",
+                        help="initial preset: shipped name, user preset name, or a file")
+    parser.add_argument("--scenario", default=None, metavar="NAME",
+                        help="initial path: 'loop' or a named scenario (default: the preset's "
+                        "path, else 'loop')")
+    parser.add_argument("--paused", action="store_true", help="start paused")
+    parser.add_argument("--max-seconds", type=_seconds, default=None, metavar="S",
+                        help="stop by itself after S wall seconds (tests, demos)")
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 < value <= 7 * 24 * 3600):
+        raise argparse.ArgumentTypeError(f"must be > 0 and at most a week, got {text!r}")
+    return value
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` only reaches this machine."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _initial_config(args: argparse.Namespace, store):  # -> (Config, str)
+    from pepper_mpc.config import resolve_preset
+
+    from .presets import validate_name
+
+    name = args.preset
+    if "/" not in name and not name.endswith((".yaml", ".yml")):
+        if name in store.shipped():
+            return resolve_preset(name), name
+        if validate_name(name) in store.user():
+            from pepper_mpc.config import load_config
+
+            return load_config(store.user_path(name)), name
+    return resolve_preset(name), Path(name).stem
+
+
+class Dashboard:
+    """The server, the session, the panel and the scene, wired together.
+
+    Args:
+        host, port: where to listen (``port=0``: any free port).
+        presets_dir: folder of the user's presets.
+        config: initial configuration; preset: its name.
+        playing: start playing.
+    """
+
+    def __init__(self, host: str, port: int, presets_dir: str | Path, config, preset: str,
+                 playing: bool = True, scenario: str | None = None) -> None:
+        import viser
+
+        from .backend import Session
+        from .panel import Panel
+        from .presets import PresetStore
+        from .scene import Scene
+
+        self.store = PresetStore(presets_dir)
+        self.session = Session(config, preset=preset, playing=playing)
+        if scenario is not None:
+            self.session.load_scenario(scenario)
+            self.session.apply_pending()
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.scene = Scene(self.server)
+        self.panel = Panel(self.server, self.session, self.store)
+        camera = self.server.initial_camera
+        camera.position = (-1.3, -2.6, 2.6)
+        camera.look_at = (1.3, 1.1, 0.2)
+        camera.up = (0.0, 0.0, 1.0)
+        self.frames = 0
+        self.frame_times: list[float] = []
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def start(self) -> None:
+        self.session.start()
+
+    def frame(self) -> None:
+        """Draw one frame (the frame loop calls this at ``FRAME_RATE``)."""
+        now = time.monotonic()
+        snap = self.session.frame(now)
+        self.panel.sync(snap, now)
+        self.scene.draw(snap)
+        self.frames += 1
+
+    def run_frames(self, max_seconds: float | None) -> None:
+        """Draw at ``FRAME_RATE`` until ``max_seconds`` or Ctrl-C."""
+        start = time.monotonic()
+        next_frame = start
+        period = 1.0 / FRAME_RATE
+        while max_seconds is None or time.monotonic() - start < max_seconds:
+            self.frame()
+            next_frame += period
+            delay = next_frame - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_frame = time.monotonic()
+
+    def stop(self) -> None:
+        self.session.stop()
+        self.server.stop()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the dashboard and serve until Ctrl-C or ``--max-seconds``."""
+    from .presets import PresetStore
+
+    store = PresetStore(args.presets_dir)
+    config, preset = _initial_config(args, store)
+    if not is_loopback(args.host):
+        print(f"pepper-mpc dashboard: warning: listening on {args.host}, reachable from other "
+              "machines; the page has no password and can write presets", file=sys.stderr)
+    if not 0 <= args.port <= 65535:
+        print(f"pepper-mpc: error: --port must be in 0..65535, got {args.port}",
+              file=sys.stderr)
+        return 2
+    dash = Dashboard(args.host, args.port, args.presets_dir, config, preset,
+                     playing=not args.paused, scenario=args.scenario)
+    host = args.host if ":" not in args.host else f"[{args.host}]"
+    print(f"http://{host}:{dash.port}/", flush=True)
+    print(f"pepper-mpc dashboard: preset {preset!r}, user presets in {store.user_dir}; "
+          "Ctrl-C to stop", file=sys.stderr, flush=True)
+    dash.start()
+    try:
+        dash.run_frames(args.max_seconds)
+    except KeyboardInterrupt:
+        print("pepper-mpc dashboard: stopped", file=sys.stderr)
+    finally:
+        dash.stop()
+    return 0

@@ -1,0 +1,723 @@
+"""The control panel: viser widgets bound to the :class:`~app.backend.Session`.
+
+Callbacks run on viser's thread pool. They only hand a change to the session (which validates
+it with the library and applies it between control periods) and show the library's message
+when it is refused. :meth:`Panel.sync` (called by the app's frame loop) brings every widget
+back to the session's configuration, so every tab shows the same settings; a widget set from
+Python fires its callback, which sees an unchanged value and does nothing.
+
+Labels use the paper's names (``alpha_1`` .. ``alpha_4``, ``zeta_f``, ``horizon N``,
+``period T``, ``r``, ``k_x``, ``k_y``). Weights that span decades are log10 sliders.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import viser
+import viser.uplot
+
+from pepper_mpc.config import Config
+from pepper_mpc.errors import ConfigError, PepperMPCError
+from pepper_mpc.solvers import available_backends
+
+from .backend import (
+    Session,
+    Snapshot,
+    dynamic_available,
+    ground_point,
+    scenario_names,
+)
+from .presets import SHIPPED_SUFFIX, PresetExistsError, PresetStore, validate_name
+
+#: Widgets with more waypoints than this get no drag gizmos (one gizmo per waypoint).
+MAX_GIZMOS = 40
+#: Plot refresh period (s).
+PLOT_PERIOD = 0.2
+
+
+@dataclass(frozen=True)
+class Field:
+    """One configuration key bound to one widget.
+
+    ``kind``: ``log`` (a slider over log10 of the value), ``slider``, ``int`` (integer
+    slider) or ``dropdown`` (``options`` maps the label shown to the YAML value).
+    """
+
+    section: str
+    key: str
+    label: str
+    kind: str
+    lo: float = 0.0
+    hi: float = 1.0
+    step: float = 0.1
+    options: dict[str, str] = field(default_factory=dict)
+    hint: str = ""
+
+    def to_widget(self, value: Any) -> Any:
+        if self.kind == "log":
+            return float(min(self.hi, max(self.lo, math.log10(max(float(value), 1e-300)))))
+        if self.kind == "dropdown":
+            return next((k for k, v in self.options.items() if v == value), str(value))
+        if self.kind == "int":
+            return int(value)
+        return float(value)
+
+    def from_widget(self, value: Any) -> Any:
+        if self.kind == "log":
+            return float(10.0 ** float(value))
+        if self.kind == "dropdown":
+            return self.options.get(value, value)
+        if self.kind == "int":
+            return int(value)
+        return float(value)
+
+    def same(self, a: Any, b: Any) -> bool:
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+            return math.isclose(float(a), float(b), rel_tol=1e-6, abs_tol=1e-12)
+        return a == b
+
+
+def _log_marks(lo: int, hi: int, every: int) -> tuple:
+    return tuple((e, f"1e{e}" if e not in (0, 1) else ("1" if e == 0 else "10"))
+                 for e in range(lo, hi + 1, every))
+
+
+WEIGHTS = [
+    Field("weights", "alpha1", "alpha_1 (log10)", "log", -3, 4, 0.1,
+          hint="O1 base velocity tracking (eq 13); the slider is log10 of the weight"),
+    Field("weights", "alpha2", "alpha_2 (log10)", "log", -3, 4, 0.1,
+          hint="O2 base position tracking (eq 16); log10 of the weight"),
+    Field("weights", "alpha3", "alpha_3 (log10)", "log", -3, 6, 0.1,
+          hint="O3 robustness: CoP and body centring (eq 17); log10 of the weight"),
+    Field("weights", "alpha4", "alpha_4 (log10)", "log", -8, 0, 0.1,
+          hint="O4 jerk smoothness (eq 26); log10 of the weight"),
+    Field("weights", "zeta_f", "zeta_f", "slider", 0.0, 1.0, 0.05,
+          hint="share of CoP centring in O3 (0: body straight above the base)"),
+]
+CONTROLLER = [
+    Field("controller", "horizon", "horizon N", "int", 2, 100, 1,
+          hint="samples in the horizon (the QP is rebuilt between periods)"),
+    Field("controller", "period", "period T (s)", "slider", 0.02, 0.3, 0.01,
+          hint="control period"),
+    Field("controller", "model", "model", "dropdown",
+          options={"2-mass": "two_mass", "1-mass": "one_mass"}),
+    Field("controller", "loop", "loop", "dropdown", options={"closed": "closed",
+                                                             "open": "open"}),
+    Field("sim", "kind", "simulator", "dropdown",
+          options={"kinematic": "kinematic", **({"dynamic": "dynamic"}
+                                                if dynamic_available() else {})}),
+    Field("controller", "solver", "solver", "dropdown",
+          options={name: name for name in available_backends()}),
+    Field("controller", "yaw", "yaw mode", "dropdown",
+          options={"fixed": "fixed", "follow path": "follow_path"}),
+]
+ADVANCED = [
+    Field("limits", "base_velocity", "v max (m/s)", "slider", 0.1, 3.0, 0.05,
+          hint="base velocity box (eq 32)"),
+    Field("limits", "base_acceleration", "a max (m/s^2)", "slider", 0.1, 5.0, 0.05,
+          hint="base acceleration box (eq 33)"),
+    Field("robot", "support_radius", "r (m)", "slider", 0.03, 0.2, 0.005,
+          hint="radius of D' (inradius of the wheel triangle D); D'' follows"),
+    Field("robot", "body_reach_x", "k_x (m)", "slider", 0.01, 0.3, 0.005,
+          hint="half size of H along x (eqs 37-40)"),
+    Field("robot", "body_reach_y", "k_y (m)", "slider", 0.01, 0.3, 0.005,
+          hint="half size of H along y"),
+    Field("limits", "yaw_rate", "yaw rate max (rad/s)", "slider", 0.1, 6.0, 0.1),
+    Field("limits", "yaw_acceleration", "yaw acc. max (rad/s^2)", "slider", 0.1, 12.0, 0.1),
+    Field("robot", "base_mass", "m_b (kg)", "slider", 1.0, 60.0, 0.5),
+    Field("robot", "body_mass", "m_c (kg)", "slider", 1.0, 60.0, 0.5),
+    Field("robot", "base_height", "l (m)", "slider", 0.02, 0.5, 0.01),
+    Field("robot", "body_height", "h (m)", "slider", 0.2, 1.5, 0.01),
+    Field("sim", "seed", "sim seed", "int", 0, 1000, 1),
+]
+
+
+def _notify(event: Any, title: str, body: str, error: bool) -> None:
+    client = getattr(event, "client", None)
+    if client is not None:
+        client.add_notification(title, body, auto_close_seconds=6.0 if not error else 10.0,
+                                color="red" if error else "green")
+
+
+class _Bound:
+    """Widgets of a list of fields, for the main lane or the ghost lane."""
+
+    def __init__(self, panel: Panel, gui: Any, fields: list[Field], ghost: bool) -> None:
+        self.panel = panel
+        self.fields = fields
+        self.ghost = ghost
+        self.handles: dict[tuple[str, str], Any] = {}
+        for f in fields:
+            self.handles[(f.section, f.key)] = self._make(gui, f)
+
+    def _make(self, gui: Any, f: Field) -> Any:
+        config = self._config() or self.panel.session.desired_config()
+        value = f.to_widget(getattr(getattr(config, f.section), f.key))
+        hint = f.hint or None
+        if f.kind == "dropdown":
+            handle = gui.add_dropdown(f.label, tuple(f.options), initial_value=value, hint=hint)
+        elif f.kind == "int":
+            handle = gui.add_slider(f.label, int(f.lo), int(f.hi), int(f.step),
+                                    int(min(f.hi, max(f.lo, value))), hint=hint)
+        elif f.kind == "log":
+            handle = gui.add_slider(f.label, f.lo, f.hi, f.step, value, hint=hint,
+                                    marks=_log_marks(int(f.lo), int(f.hi),
+                                                     max(2, math.ceil((f.hi - f.lo) / 3))))
+        else:
+            handle = gui.add_slider(f.label, f.lo, f.hi, f.step,
+                                    float(min(f.hi, max(f.lo, value))), hint=hint)
+
+        @handle.on_update
+        def _(event: Any, f: Field = f, handle: Any = handle) -> None:
+            self._changed(event, f, handle)
+
+        return handle
+
+    def _config(self) -> Config | None:
+        if self.ghost:
+            return self.panel.session.desired_ghost()[0]
+        return self.panel.session.desired_config()
+
+    def _changed(self, event: Any, f: Field, handle: Any) -> None:
+        config = self._config()
+        if config is None:
+            return
+        value = f.from_widget(handle.value)
+        if f.same(value, getattr(getattr(config, f.section), f.key)):
+            return  # set from Python (sync) or unchanged
+        try:
+            self.panel.session.update_config({f.section: {f.key: value}}, ghost=self.ghost)
+        except PepperMPCError as exc:
+            self.panel.say(f"Refused: {exc}", error=True, event=event)
+            self.sync(self._config())
+
+    def sync(self, config: Config | None) -> None:
+        if config is None:
+            return
+        for f in self.fields:
+            handle = self.handles[(f.section, f.key)]
+            want = f.to_widget(getattr(getattr(config, f.section), f.key))
+            if f.kind in ("slider", "int", "log"):
+                want = min(f.hi, max(f.lo, want))
+            if not f.same(f.from_widget(handle.value), f.from_widget(want)):
+                handle.value = want
+
+
+class Panel:
+    """Every widget of the page, bound to ``session``; presets from ``store``."""
+
+    def __init__(self, server: viser.ViserServer, session: Session, store: PresetStore,
+                 scene_click: Callable[[bool], None] | None = None) -> None:
+        self.server = server
+        self.session = session
+        self.store = store
+        gui = server.gui
+        gui.configure_theme(control_width="medium", show_share_button=False,
+                            brand_color=(40, 110, 220))
+        gui.add_markdown("**Pepper MPC** · Lafaye, Gouaillier, Wieber (Humanoids 2014)")
+        self.status = gui.add_markdown("starting...")
+        self._last_status = ""
+        self._config_seen: Config | None = None
+        self._ghost_seen: Config | None = None
+        self._last_plot = 0.0
+        self._path_seen: Any = None
+        self._gizmos: list[Any] = []
+        self._draw_callback: Any = None
+
+        with gui.add_folder("Run"):
+            self.play = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+            self.play.on_click(self._toggle_play)
+            row = gui.add_button_group("Period", ("Step", "Reset"))
+            row.on_click(self._run_button)
+            self.sim_speed = gui.add_slider("sim speed (log2)", -3.0, 2.0, 0.25, 0.0,
+                                            marks=((-3, "1/8x"), (-2, "1/4x"), (-1, "1/2x"),
+                                                   (0, "1x"), (1, "2x"), (2, "4x")),
+                                            hint="simulated seconds per wall second, log2")
+            self.sim_speed.on_update(self._speed_changed)
+            self.speed = gui.add_slider("reference speed (m/s)", 0.0, 1.4, 0.05,
+                                        self._path_speed(), hint="speed of the reference point")
+            self.speed.on_update(self._ref_speed_changed)
+            self.scenario = gui.add_dropdown("scenario", tuple(scenario_names()),
+                                             initial_value=session.scenario)
+            self.scenario_go = gui.add_button("Load scenario (restarts)")
+            self.scenario_go.on_click(self._load_scenario)
+
+        with gui.add_folder("Weights"):
+            self.weights = _Bound(self, gui, WEIGHTS, ghost=False)
+        with gui.add_folder("Controller"):
+            self.controller = _Bound(self, gui, CONTROLLER, ghost=False)
+        with gui.add_folder("Push (dynamic simulator)", visible=dynamic_available()) as f:
+            self.push_folder = f
+            self.push_dir = gui.add_slider("push direction (deg)", -180, 180, 15, 90)
+            self.push_force = gui.add_slider("push strength (N)", 0, 200, 5, 60)
+            self.push_time = gui.add_slider("push duration (s)", 0.05, 1.0, 0.05, 0.2)
+            gui.add_button("Push").on_click(self._push)
+
+        with gui.add_folder("Presets"):
+            self.preset = gui.add_dropdown("preset", self._preset_labels(),
+                                           initial_value=self._initial_preset_label())
+            gui.add_button("Load preset").on_click(self._load_preset)
+            self.preset_name = gui.add_text("preset name", initial_value="my_preset")
+            gui.add_button("Save preset", icon=viser.Icon.DEVICE_FLOPPY).on_click(
+                self._save_preset)
+            gui.add_button("Download YAML", icon=viser.Icon.DOWNLOAD).on_click(
+                self._download_preset)
+            self.upload = gui.add_upload_button("Upload YAML", icon=viser.Icon.UPLOAD,
+                                                mime_type=".yaml,.yml,text/yaml")
+            self.upload.on_upload(self._upload_preset)
+            self.message = gui.add_markdown("")
+
+        with gui.add_folder("Draw path"):
+            self.draw_mode = gui.add_checkbox("draw mode (click the ground)", False,
+                                              hint="each click on the ground adds a waypoint")
+            self.draw_mode.on_update(self._draw_mode_changed)
+            self.drag_mode = gui.add_checkbox("drag waypoints", False,
+                                              hint="a gizmo on each waypoint")
+            self.drag_mode.on_update(lambda _: self._rebuild_gizmos(force=True))
+            group = gui.add_button_group("Edit", ("Undo", "Clear", "Close loop", "Open"))
+            group.on_click(self._path_button)
+            gui.add_button("Export path (--path YAML)").on_click(self._export_path)
+            gui.add_button("Download run CSV", icon=viser.Icon.FILE_SPREADSHEET).on_click(
+                self._download_csv)
+
+        with gui.add_folder("Compare (ghost robot)"):
+            self.compare = gui.add_checkbox("compare mode", False,
+                                            hint="a second controller on the same path")
+            self.compare.on_update(self._compare_changed)
+            self.ghost_preset = gui.add_dropdown("ghost preset", self._preset_labels(),
+                                                 initial_value=self._ghost_default())
+            self.ghost_preset.on_update(self._ghost_preset_changed)
+            self.ghost_weights: _Bound | None = None  # built when compare mode starts
+            self._ghost_folder = gui.add_folder("ghost weights", expand_by_default=False)
+            self._ghost_gui = gui
+            gui.add_button("Download ghost CSV").on_click(lambda e: self._download_csv(e, True))
+
+        with gui.add_folder("Advanced", expand_by_default=False):
+            self.advanced = _Bound(self, gui, ADVANCED, ghost=False)
+
+        self._plots = _Plots(server)
+
+    # ----------------------------------------------------------------- messages
+
+    def say(self, text: str, error: bool = False, event: Any = None) -> None:
+        """Show ``text`` under the presets (every tab) and notify the client that acted."""
+        self.message.content = ("**Error:** " if error else "") + text.replace("\n", " ")
+        _notify(event, "Refused" if error else "Done", text, error)
+
+    # ----------------------------------------------------------------- run
+
+    def _toggle_play(self, event: Any) -> None:
+        if self.session.playing:
+            self.session.pause()
+        else:
+            self.session.play()
+
+    def _run_button(self, event: Any) -> None:
+        if event.target.value == "Step":
+            self.session.pause()
+            self.session.step()
+        else:
+            self.session.reset()
+
+    def _speed_changed(self, event: Any) -> None:
+        try:
+            self.session.set_sim_speed(float(2.0 ** self.sim_speed.value))
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    def _path_speed(self) -> float:
+        path = self.session.desired_config().path
+        return float(path.speed) if path is not None else 0.5
+
+    def _ref_speed_changed(self, event: Any) -> None:
+        if math.isclose(self.speed.value, self._path_speed(), abs_tol=1e-9):
+            return
+        try:
+            self.session.set_speed(float(self.speed.value))
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    def _load_scenario(self, event: Any) -> None:
+        try:
+            self.session.load_scenario(self.scenario.value)
+            self.say(f"Scenario {self.scenario.value!r} loaded", event=event)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    def _push(self, event: Any) -> None:
+        try:
+            self.session.push(float(self.push_dir.value), float(self.push_force.value),
+                              float(self.push_time.value))
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    # ----------------------------------------------------------------- presets
+
+    def _preset_labels(self) -> tuple[str, ...]:
+        return tuple(e.label for e in self.store.entries()) or ("default" + SHIPPED_SUFFIX,)
+
+    def _initial_preset_label(self) -> str:
+        labels = self._preset_labels()
+        for label in (self.session.preset + SHIPPED_SUFFIX, self.session.preset):
+            if label in labels:
+                return label
+        return labels[0]
+
+    def _ghost_default(self) -> str:
+        labels = self._preset_labels()
+        return "paper_set2" + SHIPPED_SUFFIX if "paper_set2" + SHIPPED_SUFFIX in labels \
+            else labels[0]
+
+    def _refresh_presets(self, select: str | None = None) -> None:
+        labels = self._preset_labels()
+        for dropdown in (self.preset, self.ghost_preset):
+            current = dropdown.value
+            dropdown.options = labels
+            dropdown.value = select if (select in labels and dropdown is self.preset) else (
+                current if current in labels else labels[0])
+
+    def _load_preset(self, event: Any) -> None:
+        label = self.preset.value
+        try:
+            config = self.store.load(label)
+            self.session.set_config(config, preset=self.store.entry(label).name)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+            return
+        self.say(f"Loaded preset {label!r}", event=event)
+
+    def _save_preset(self, event: Any) -> None:
+        name = self.preset_name.value
+        config = self.session.desired_config()
+        try:
+            name = validate_name(name)
+            path = self.store.save(name, config)
+        except PresetExistsError:
+            self._confirm_overwrite(event, name, config)
+            return
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+            return
+        except OSError as exc:
+            self.say(f"cannot write {exc.filename}: {exc.strerror}", True, event)
+            return
+        self._refresh_presets(select=name)
+        self.say(f"Saved preset {name!r} to {path}", event=event)
+
+    def _confirm_overwrite(self, event: Any, name: str, config: Config) -> None:
+        client = getattr(event, "client", None)
+        if client is None:
+            self.say(f"preset {name!r} exists (not overwritten)", True, event)
+            return
+        with client.gui.add_modal(f"Overwrite preset {name!r}?") as modal:
+            client.gui.add_markdown(f"The user preset **{name}** exists. Replace it with the "
+                                    "current settings?")
+            yes = client.gui.add_button("Overwrite", color="red")
+            no = client.gui.add_button("Cancel")
+
+            @yes.on_click
+            def _(e: Any) -> None:
+                try:
+                    path = self.store.save(name, config, overwrite=True)
+                    self.say(f"Overwrote preset {name!r} ({path})", event=e)
+                except (PepperMPCError, OSError) as exc:
+                    self.say(str(exc), True, e)
+                modal.close()
+
+            @no.on_click
+            def _(e: Any) -> None:
+                self.say(f"Preset {name!r} kept as it was", event=e)
+                modal.close()
+
+    def _download_preset(self, event: Any) -> None:
+        config = self.session.desired_config()
+        name = self.preset_name.value
+        try:
+            name = validate_name(name)
+        except ConfigError:
+            name = "preset"
+        target = event.client if event.client is not None else self.server
+        target.send_file_download(f"{name}.yaml", self.store.text(config, name).encode(),
+                                  save_immediately=True)
+
+    def _upload_preset(self, event: Any) -> None:
+        upload = self.upload.value
+        try:
+            config = self.store.parse_upload(upload.name, upload.content)
+            self.session.set_config(config)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+            return
+        try:
+            self.preset_name.value = validate_name(upload.name)
+        except ConfigError:
+            self.preset_name.value = "uploaded"
+        self.say(f"Loaded {upload.name!r}: save it to keep it", event=event)
+
+    # ----------------------------------------------------------------- path
+
+    def _draw_mode_changed(self, event: Any) -> None:
+        scene = self.server.scene
+        if self.draw_mode.value and self._draw_callback is None:
+            @scene.on_click()
+            def _(click: Any) -> None:
+                point = ground_point(click.ray_origin, click.ray_direction)
+                if point is None:
+                    return
+                try:
+                    self.session.add_waypoint(point)
+                except PepperMPCError as exc:
+                    self.say(str(exc), True, click)
+
+            self._draw_callback = _
+        elif not self.draw_mode.value and self._draw_callback is not None:
+            scene.remove_click_callback(self._draw_callback)
+            self._draw_callback = None
+
+    def _path_button(self, event: Any) -> None:
+        action = event.target.value
+        try:
+            if action == "Undo":
+                self.session.undo_waypoint()
+            elif action == "Clear":
+                self.session.clear_path()
+            elif action == "Close loop":
+                self.session.close_path(True)
+            else:
+                self.session.close_path(False)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    def _export_path(self, event: Any) -> None:
+        target = event.client if event.client is not None else self.server
+        target.send_file_download("path.yaml", self.session.path_yaml().encode(),
+                                  save_immediately=True)
+
+    def _download_csv(self, event: Any, ghost: bool = False) -> None:
+        try:
+            text = self.session.csv(ghost=ghost)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+            return
+        target = event.client if event.client is not None else self.server
+        target.send_file_download("ghost_run.csv" if ghost else "run.csv", text.encode(),
+                                  save_immediately=True)
+
+    def _rebuild_gizmos(self, force: bool = False) -> None:
+        path = self.session.desired_config().path
+        waypoints = np.asarray(path.waypoints if path is not None else [], dtype=float)
+        want = self.drag_mode.value and len(waypoints) <= MAX_GIZMOS
+        if not want:
+            for g in self._gizmos:
+                g.remove()
+            self._gizmos = []
+            return
+        if force or len(self._gizmos) != len(waypoints):
+            for g in self._gizmos:
+                g.remove()
+            self._gizmos = []
+            for i, (x, y) in enumerate(waypoints):
+                gizmo = self.server.scene.add_transform_controls(
+                    f"/path/gizmo_{i}", scale=0.35, active_axes=(True, True, False),
+                    disable_rotations=True, disable_sliders=False, depth_test=False,
+                    position=(x, y, 0.02))
+
+                @gizmo.on_update
+                def _(event: Any, i: int = i, gizmo: Any = gizmo) -> None:
+                    try:
+                        self.session.move_waypoint(i, gizmo.position[:2])
+                    except PepperMPCError as exc:
+                        self.say(str(exc), True, event)
+
+                self._gizmos.append(gizmo)
+        else:
+            for gizmo, (x, y) in zip(self._gizmos, waypoints, strict=True):
+                if not np.allclose(gizmo.position[:2], (x, y), atol=1e-6):
+                    gizmo.position = (x, y, 0.02)
+
+    # ----------------------------------------------------------------- compare
+
+    def _compare_changed(self, event: Any) -> None:
+        if self.compare.value:
+            self._start_ghost(event)
+        else:
+            self.session.set_compare(None)
+
+    def _start_ghost(self, event: Any) -> None:
+        label = self.ghost_preset.value
+        try:
+            config = self.store.load(label)
+            self.session.set_compare(config, preset=self.store.entry(label).name)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+            self.compare.value = False
+
+    def _ghost_preset_changed(self, event: Any) -> None:
+        if not self.compare.value:
+            return
+        label = self.ghost_preset.value
+        try:
+            self.session.set_config(self.store.load(label), preset=self.store.entry(label).name,
+                                    ghost=True)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
+
+    # ----------------------------------------------------------------- sync
+
+    def sync(self, snap: Snapshot, now: float) -> None:
+        """Bring widgets to the session's state and refresh status and plots (frame loop)."""
+        config = self.session.desired_config()
+        if config is not self._config_seen:
+            self._config_seen = config
+            for bound in (self.weights, self.controller, self.advanced):
+                bound.sync(config)
+            if config.path is not None and not math.isclose(self.speed.value, config.path.speed,
+                                                            abs_tol=1e-9):
+                self.speed.value = float(config.path.speed)
+            self.push_folder.visible = config.sim.kind == "dynamic"
+        ghost, _ = self.session.desired_ghost()
+        if ghost is not self._ghost_seen:
+            self._ghost_seen = ghost
+            if self.ghost_weights is None and ghost is not None:
+                with self._ghost_folder:
+                    self.ghost_weights = _Bound(self, self._ghost_gui, WEIGHTS, ghost=True)
+            if self.ghost_weights is not None:
+                self.ghost_weights.sync(ghost)
+        if (snap.ghost is not None) != self.compare.value and ghost is None:
+            self.compare.value = False
+        label = "Pause" if snap.playing else "Play"
+        if self.play.label != label:
+            self.play.label = label
+            self.play.icon = viser.Icon.PLAYER_PAUSE if snap.playing else viser.Icon.PLAYER_PLAY
+        if config.path is not self._path_seen:
+            self._path_seen = config.path
+            self._rebuild_gizmos()
+        if now - self._last_plot >= PLOT_PERIOD:
+            self._last_plot = now
+            text = status_markdown(snap, config)
+            if text != self._last_status:
+                self._last_status = text
+                self.status.content = text
+            self._plots.update(snap)
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    return f"{value:.{digits}g}"
+
+
+def status_markdown(snap: Snapshot, config: Config) -> str:
+    """The live numbers as a small markdown table (main lane, and the ghost beside it)."""
+    lanes = [snap.main] + ([snap.ghost] if snap.ghost is not None else [])
+    head = "| | " + " | ".join(
+        "main" if lane.label == "main" else f"ghost ({lane.preset})" for lane in lanes) + " |"
+    rows = [head, "|---|" + "---|" * len(lanes)]
+
+    def row(name: str, fn: Callable[[dict], str]) -> None:
+        rows.append(f"| {name} | " + " | ".join(fn(lane.numbers) for lane in lanes) + " |")
+
+    row("tracking error (cm)", lambda n: f"{n['tracking_error'] * 100:.1f}")
+    row("rms, last 20 s (cm)", lambda n: f"{n['tracking_rms_window'] * 100:.1f}")
+    row("CoP use of D'' (%)",
+        lambda n: f"{n['cop_ratio'] * 100:.0f} (max {n['max_cop_ratio'] * 100:.0f})")
+    row("CoP margin to D (mm)", lambda n: f"{n['margin_d'] * 1000:.0f}")
+    row("QP status", lambda n: n["status"] + (" FALLEN" if n["fallen"] else ""))
+    row("QP failures", lambda n: f"{n['failures']}" + (f" ({n['errors']} errors)"
+                                                      if n["errors"] else ""))
+    row("solve time (ms)", lambda n: f"{n['solve_ms']:.2f} (med {n['solve_ms_median']:.2f})")
+    n = snap.main.numbers
+    w = config.weights
+    weights = (f"alpha = {_fmt(w.alpha1)}, {_fmt(w.alpha2)}, {_fmt(w.alpha3)}, "
+               f"{_fmt(w.alpha4)}; zeta_f = {_fmt(w.zeta_f)}")
+    state = "playing" if snap.playing else "paused"
+    fall = "\n\n**The robot has fallen.** Reset to continue." if snap.main.fallen else ""
+    return (f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
+            f"{n.get('rtf', 0.0):.2f} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
+            f"{weights}\n\n" + "\n".join(rows) + fall
+            + (f"\n\n{snap.message}" if snap.message else ""))
+
+
+class _Plots:
+    """The live uPlot charts in a panel docked to the left (rolling window)."""
+
+    SPECS = {
+        "base": ("base position vs reference (m)",
+                 ("base x", "ref x", "base y", "ref y"),
+                 ("#1f6fe0", "#f0b400", "#9b30d0", "#f07000"), (1, 5, 1, 5)),
+        "cop": ("CoP - b (m), bounds of D''", ("x", "y", "+3r~", "-3r~"),
+                ("#d03020", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
+        "body": ("c - b (m), bounds of H", ("x", "y", "+k", "-k"),
+                 ("#d03090", "#3060d0", "#999999", "#999999"), (1, 1, 4, 4)),
+        "vel": ("base velocity (m/s), limits", ("vx", "vy", "+v", "-v"),
+                ("#1f6fe0", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
+        "acc": ("base acceleration (m/s^2), limits", ("ax", "ay", "+a", "-a"),
+                ("#1f6fe0", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
+        "qp": ("QP solve time (ms)", ("solve",), ("#555555",), (1,)),
+    }
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        self.panel = server.gui.add_panel()
+        self.handles: dict[str, Any] = {}
+        self._ghost = False
+        with self.panel.add_tab("Live plots"):
+            for key, (title, names, colors, dash) in self.SPECS.items():
+                self.handles[key] = server.gui.add_uplot(
+                    data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
+                    series=self._series(names, colors, dash), title=title, height=150,
+                    legend={"show": True}, scales={"x": {"time": False}})
+        self.panel.dock_left()
+
+    @staticmethod
+    def _series(names: tuple[str, ...], colors: tuple[str, ...], dash: tuple[int, ...]
+                ) -> tuple:
+        series: list[viser.uplot.Series] = [{"label": "t (s)"}]
+        for name, color, d in zip(names, colors, dash, strict=True):
+            s: viser.uplot.Series = {"label": name, "stroke": color, "width": 1.5}
+            if d > 1:
+                s["dash"] = [d, d]
+            series.append(s)
+        return tuple(series)
+
+    def update(self, snap: Snapshot) -> None:
+        p = snap.main.plots
+        if not p or len(p["t"]) < 2:
+            return
+        n = snap.main.numbers
+        t = p["t"]
+        ones = np.ones_like(t)
+        data = {
+            "base": (t, p["base_x"], p["ref_x"], p["base_y"], p["ref_y"]),
+            "cop": (t, p["cop_rel_x"], p["cop_rel_y"], n["bound_cop"] * ones,
+                    -n["bound_cop"] * ones),
+            "body": (t, p["body_rel_x"], p["body_rel_y"], n["bound_kx"] * ones,
+                     -n["bound_kx"] * ones),
+            "vel": (t, p["vx"], p["vy"], n["bound_v"] * ones, -n["bound_v"] * ones),
+            "acc": (t, p["ax"], p["ay"], n["bound_a"] * ones, -n["bound_a"] * ones),
+            "qp": (t, p["solve_ms"]),
+        }
+        g = snap.ghost_plots
+        ghost_on = bool(g)
+        if ghost_on != self._ghost:
+            self._ghost = ghost_on
+            for key, (_title, names, colors, dash) in self.SPECS.items():
+                series = self._series(names, colors, dash)
+                if ghost_on and key in ("base", "cop", "body", "qp"):
+                    series = series + ({"label": "ghost " + names[0], "stroke": "#ff8c1e",
+                                        "width": 1.5, "dash": [2, 2]},)
+                    if key != "qp":
+                        series = series + ({"label": "ghost " + names[1 if key != "base"
+                                                                        else 2],
+                                            "stroke": "#ffb060", "width": 1.5,
+                                            "dash": [2, 2]},)
+                self.handles[key].series = series
+        if ghost_on:
+            data["base"] += (g["base_x"], g["base_y"])
+            data["cop"] += (g["cop_rel_x"], g["cop_rel_y"])
+            data["body"] += (g["body_rel_x"], g["body_rel_y"])
+            data["qp"] += (g["solve_ms"],)
+        for key, arrays in data.items():
+            self.handles[key].data = tuple(np.asarray(a, dtype=float) for a in arrays)

@@ -1,0 +1,163 @@
+"""Real-browser tests of the dashboard: headless Chromium (Debian's) driven by Playwright.
+
+They skip when ``/usr/bin/chromium`` or Playwright is missing, except when the environment
+sets ``PEPPER_MPC_REQUIRE_BROWSER=1`` (CI): then a missing browser fails the run. The server
+runs in this process on a free loopback port; one browser serves every test of the module.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pepper_mpc.config import PathConfig, default_config
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--enable-unsafe-swiftshader"]
+REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
+
+pytestmark = pytest.mark.browser
+
+
+def _missing() -> str:
+    if not os.path.exists(CHROMIUM):
+        return f"{CHROMIUM} not found"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "playwright is not installed"
+    return ""
+
+
+@pytest.fixture(scope="module")
+def browser():
+    why = _missing()
+    if why:
+        if REQUIRED:
+            pytest.fail(f"PEPPER_MPC_REQUIRE_BROWSER=1 but {why}")
+        pytest.skip(why)
+    from playwright.sync_api import sync_playwright
+
+    # Playwright gives every launch a fresh temporary profile (no --user-data-dir here).
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        yield b
+        b.close()
+
+
+class _Running:
+    """A dashboard with its frame loop in a thread."""
+
+    def __init__(self, presets: Path, path: PathConfig | None = None) -> None:
+        import dataclasses
+
+        from app.cli import Dashboard
+
+        config = default_config() if path is None else dataclasses.replace(default_config(),
+                                                                            path=path)
+        self.dash = Dashboard("127.0.0.1", 0, presets, config, "default", playing=False)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._frames, daemon=True)
+        self.dash.start()
+        self._thread.start()
+
+    def _frames(self) -> None:
+        while not self._stop.is_set():
+            self.dash.frame()
+            time.sleep(1 / 30)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.dash.port}/"
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.dash.stop()
+
+
+@pytest.fixture
+def running(tmp_path: Path):
+    r = _Running(tmp_path / "presets")
+    yield r
+    r.stop()
+
+
+@pytest.fixture
+def page(browser, running):
+    context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+    pg = context.new_page()
+    pg.goto(running.url)
+    pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')",
+                         timeout=30_000)
+    pg.wait_for_function("() => window.__viserMutable && "
+                         "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
+                         timeout=30_000)
+    yield pg
+    context.close()
+
+
+def _wait(predicate, timeout: float = 15.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+def _input_id(page, label: str) -> str:
+    ident = page.locator("label", has_text=label).first.get_attribute("for")
+    assert ident, f"no label {label!r}"
+    return ident
+
+
+def _robot_xy(page) -> np.ndarray:
+    xy = page.evaluate("() => { const n = window.__viserMutable.nodeRefFromName['/robot'];"
+                       " return [n.position.x, n.position.y]; }")
+    return np.array(xy, dtype=float)
+
+
+def test_page_connects(page) -> None:
+    assert "Pepper MPC" in page.inner_text("body")
+    assert page.locator("canvas").count() >= 1
+
+
+def test_alpha3_slider_changes_the_weight(page, running) -> None:
+    session = running.dash.session
+    assert session.desired_config().weights.alpha3 == 1.0
+    slider = page.locator(f'[id="{_input_id(page, "alpha_3")}"]').get_by_role("slider")
+    slider.focus()
+    page.keyboard.press("End")
+    assert _wait(lambda: session.desired_config().weights.alpha3 == pytest.approx(1e6))
+    assert _wait(lambda: session.main.controller.config.weights.alpha3 == pytest.approx(1e6))
+
+
+def test_drawn_robot_moves_while_playing(page, running) -> None:
+    start = _robot_xy(page)
+    running.dash.session.set_sim_speed(4.0)
+    page.get_by_role("button", name="Play").click()
+    assert _wait(lambda: running.dash.session.playing)
+    assert _wait(lambda: np.linalg.norm(_robot_xy(page) - start) > 0.3), \
+        f"the robot stayed at {start}"
+
+
+def test_saving_a_preset_writes_the_file(page, running) -> None:
+    # A text input's id is not its label's "for": take the input of the label's row.
+    name_input = page.locator("xpath=//label[text()='preset name']/ancestor::div"
+                              "[contains(@class, 'mantine-Flex-root')][1]//input")
+    name_input.fill("from_browser")
+    name_input.press("Enter")
+    page.get_by_role("button", name="Save preset").click()
+    file = running.dash.store.user_dir / "from_browser.yaml"
+    assert _wait(file.exists), "the preset file was not written"
+    from pepper_mpc.config import load_config
+
+    assert load_config(file) == running.dash.session.desired_config()
