@@ -630,6 +630,7 @@ def _not_checked(key: str, exp: str, paper: str, reason: str) -> Claim:
 
 
 def claims_fig5(r: Results) -> list[Claim]:
+    """Fig. 5: anticipation of the corner, lean inside the turn, CoP inside D''."""
     out = []
     gone = _missing(r, ["fig5"])
     paper_a = "the base starts turning before the corner"
@@ -666,6 +667,7 @@ def claims_fig5(r: Results) -> list[Claim]:
 
 
 def claims_fig6(r: Results) -> list[Claim]:
+    """Fig. 6 against Fig. 5: CoP nearer the centre, larger tracking error."""
     paper = "set 2 keeps the CoP closer to the centre than set 1, with a larger tracking error"
     gone = _missing(r, ["fig5", "fig6"])
     if gone:
@@ -684,6 +686,7 @@ def claims_fig6(r: Results) -> list[Claim]:
 
 
 def claims_fig7(r: Results) -> list[Claim]:
+    """Fig. 7 against Fig. 5: the 1-mass CoP nearer the boundary, tracking kept."""
     paper_a = "the 1-mass model's CoP goes closer to the boundary than the 2-mass model's"
     paper_b = "the 1-mass model still tracks the reference"
     paper_c = "on a plant identical to its model the 1-mass CoP stays inside D'' (hard rows)"
@@ -714,6 +717,7 @@ def claims_fig7(r: Results) -> list[Claim]:
 
 
 def claims_fig8(r: Results) -> list[Claim]:
+    """Fig. 8: open against closed loop on the dynamic plant (drift, smoothness)."""
     paper_a = "open loop drifts from the reference (more than closed loop on the same plant)"
     paper_b = "open loop is slightly less smooth (on the robot; may not reproduce here)"
     gone = _missing(r, ["fig8_open", "fig8_closed"])
@@ -728,8 +732,8 @@ def claims_fig8(r: Results) -> list[Claim]:
               lo.metrics.tracking_rms > lc.metrics.tracking_rms and end_o > end_c,
               f"tracking RMS {_fmt_m(lo.metrics.tracking_rms)} open against "
               f"{_fmt_m(lc.metrics.tracking_rms)} closed; error at the end of the run "
-              f"{_fmt_m(end_o)} against {_fmt_m(end_c)}; fell: open {lo.metrics.fell}, "
-              f"closed {lc.metrics.fell}."),
+              f"{_fmt_m(end_o)} against {_fmt_m(end_c)}; open loop {_balance_words(lo.metrics)}, "
+              f"closed loop {_balance_words(lc.metrics)}."),
         Claim("fig8.smoothness", "fig8", paper_b, jo > jc,
               f"RMS base jerk {jo:.3f} m/s^3 open against {jc:.3f} m/s^3 closed (closed loop "
               "feeds back the simulator's sensor noise)."),
@@ -737,6 +741,7 @@ def claims_fig8(r: Results) -> list[Claim]:
 
 
 def claims_fig9(r: Results) -> list[Claim]:
+    """Fig. 9: lean inside every curve, CoP near its bound in each, CoP inside D''."""
     paper_a = "the upper body leans inside every curve"
     paper_b = f"the CoP comes close to its bound in each turn (ratio >= {NEAR_BOUND_RATIO:g})"
     paper_c = "the CoP stays inside D''"
@@ -784,6 +789,7 @@ def _alpha3_of(spec: RunSpec) -> float:
 
 
 def claims_zeta(r: Results, exp: Experiment) -> list[Claim]:
+    """The zeta_f sweep: straight body at 0, backward start near 1."""
     paper_a = "zeta_f = 0 with a large alpha_3 keeps the upper body straight above the base"
     paper_b = "zeta_f near 1: the base first moves backwards when asked to go forward"
     runs = _sweep_logs(r, exp)
@@ -822,6 +828,7 @@ def _balance_words(m: Any) -> str:
 
 
 def claims_high_speed(r: Results) -> list[Claim]:
+    """High speed: 1-mass against 2-mass on each dynamic plant and on the kinematic one."""
     paper_a = "at high speed the 1-mass model loses balance, the 2-mass model keeps it"
     paper_b = ("on a plant identical to the model both keep the CoP inside D'' (1-mass: hard "
                "constraints)")
@@ -868,6 +875,7 @@ def push_deviation(pushed: RunLog, unpushed: RunLog) -> np.ndarray:
 
 
 def claims_push(r: Results) -> list[Claim]:
+    """Pushes: closed-loop reaction and recovery, and tipping, against open loop."""
     paper_a = "closed loop reacts to a push; open loop does not react"
     paper_b = "after reacting, closed loop returns to its unpushed motion"
     paper_c = ("expected of feedback, not stated by the paper: closed loop tips no more than "
@@ -887,7 +895,8 @@ def claims_push(r: Results) -> list[Claim]:
         return [_not_checked("push.reaction", "push", paper_a, reason),
                 _not_checked("push.recovery", "push", paper_b, reason),
                 _not_checked("push.balance", "push", paper_c, reason)]
-    fell = f"fell: closed {lc.metrics.fell}, open {lo.metrics.fell}"
+    fell = (f"closed loop {_balance_words(lc.metrics)}, open loop "
+            f"{_balance_words(lo.metrics)}")
     n = min(len(dc), len(do))
     active = push_reaction(lc, uc, lo, uo)
     parts, recovered = [], True
@@ -950,6 +959,7 @@ def alpha3_series(r: Results, exp: Experiment, zeta: float) -> list[tuple[float,
 
 
 def claims_alpha3(r: Results, exp: Experiment) -> list[Claim]:
+    """The alpha_3 trade-off: its two ends, and whether it is monotone in between."""
     paper_a = ("from the smallest to the largest alpha_3 the CoP margin grows and the "
                "tracking error grows")
     paper_b = ("the compromise follows alpha_3 straightforwardly: tracking error and CoP "
@@ -1639,7 +1649,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="folder for report.md, the PNG figures, metrics.json, runs/")
     parser.add_argument("--quick", action="store_true",
-                        help="short runs and 3-point sweeps (seconds instead of minutes)")
+                        help="shorter runs and 3-point sweeps (for tests and a first look)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-csv", action="store_true", help="do not write runs/*.csv")
 
