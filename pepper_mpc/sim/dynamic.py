@@ -5,14 +5,15 @@ it off. Notation: ``b`` the base CoM (height ``l``, mass ``m_b``), ``c`` the upp
 (height ``h``, mass ``m_c``), ``M = m_b + m_c``, ``o = c - b`` the body offset, ``r`` the
 inradius of the support triangle D, ``g`` gravity. Horizontal vectors are world (x, y).
 
-1. Wheels (``wheel_lag`` tau, ``wheel_acceleration_limit`` a_max). The wheels are
-   velocity-controlled: the wheel velocity ``w`` (the base velocity the wheels produce,
-   world axes) follows the commanded base velocity profile ``u(t)`` of the
-   :class:`~pepper_mpc.model.Command` (quadratic in t) through a first-order lag::
+1. Wheels (``wheel_lag`` tau, ``wheel_tracking_error`` e, ``wheel_acceleration_limit``
+   a_max). The wheels are velocity-controlled: the wheel velocity ``w`` (the base velocity
+   the wheels produce, world axes) follows the commanded base velocity profile ``u(t)`` of
+   the :class:`~pepper_mpc.model.Command` (quadratic in t) through a first-order lag that
+   settles a fraction ``e`` short (a velocity loop under rolling friction)::
 
-       w' = (u - w) / tau.
+       w' = ((1 - e) u - w) / tau.
 
-   With ``tau = 0`` the wheels follow ``u`` exactly (``w = u``). The acceleration limit is
+   With ``tau = 0`` the wheels follow ``(1 - e) u`` exactly. The acceleration limit is
    on ``|w'|`` (Euclidean norm, the base's omni wheels have no preferred axis): on an
    internal step whose starting ``|w'|`` exceeds ``a_max`` the wheels accelerate at
    ``a_max`` along the same direction for the whole step (that step is then exact for a
