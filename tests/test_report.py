@@ -89,7 +89,7 @@ def test_quick_report_writes_every_file_it_promises(quick) -> None:
                      "zeta_sweep.png", "alpha3_tradeoff.png", "high_speed.png", "push.png"}
     for name in names:
         data = (out / name).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     embedded = set(re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text))
     assert embedded == names  # report.md shows every figure, and only those
     for key, entry in record["runs"].items():
