@@ -101,7 +101,8 @@ class Dashboard:
             self.session.apply_pending()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.scene = Scene(self.server)
-        self.panel = Panel(self.server, self.session, self.store)
+        self.panel = Panel(self.server, self.session, self.store,
+                           see_through=self.scene.robot.see_through)
         camera = self.server.initial_camera
         camera.position = (-1.3, -2.6, 2.6)
         camera.look_at = (1.3, 1.1, 0.2)

@@ -212,7 +212,7 @@ class Panel:
     """Every widget of the page, bound to ``session``; presets from ``store``."""
 
     def __init__(self, server: viser.ViserServer, session: Session, store: PresetStore,
-                 scene_click: Callable[[bool], None] | None = None) -> None:
+                 see_through: Callable[[bool], None] | None = None) -> None:
         self.server = server
         self.session = session
         self.store = store
@@ -246,6 +246,11 @@ class Panel:
                                              initial_value=session.scenario)
             self.scenario_go = gui.add_button("Load scenario (restarts)")
             self.scenario_go.on_click(self._load_scenario)
+            self.see_through = gui.add_checkbox("see-through robot", False,
+                                                hint="show b, c, D, D', D'' and H through the "
+                                                "robot's body")
+            if see_through is not None:
+                self.see_through.on_update(lambda _: see_through(self.see_through.value))
 
         with gui.add_folder("Weights"):
             self.weights = _Bound(self, gui, WEIGHTS, ghost=False)
@@ -254,7 +259,7 @@ class Panel:
         with gui.add_folder("Push (dynamic simulator)", visible=dynamic_available()) as f:
             self.push_folder = f
             self.push_dir = gui.add_slider("push direction (deg)", -180, 180, 15, 90)
-            self.push_force = gui.add_slider("push strength (N)", 0, 200, 5, 60)
+            self.push_force = gui.add_slider("push strength (N)", 0, 600, 10, 100)
             self.push_time = gui.add_slider("push duration (s)", 0.05, 1.0, 0.05, 0.2)
             gui.add_button("Push").on_click(self._push)
 
@@ -635,8 +640,9 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
                f"{_fmt(w.alpha4)}; zeta_f = {_fmt(w.zeta_f)}")
     state = "playing" if snap.playing else "paused"
     fall = "\n\n**The robot has fallen.** Reset to continue." if snap.main.fallen else ""
+    rtf = f"{n.get('rtf', 0.0):.2f}" if snap.playing else "-"
     return (f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
-            f"{n.get('rtf', 0.0):.2f} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
+            f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
             f"{weights}\n\n" + "\n".join(rows) + fall
             + (f"\n\n{snap.message}" if snap.message else ""))
 

@@ -40,6 +40,10 @@ COP_NEAR = 0.8
 COP_LIMIT = 0.999
 
 _Z_GROUND = 0.004  # lines drawn just above the ground (m)
+#: Opacity of the base skirt and wheels (the upper body is opaque).
+BASE_OPACITY = 0.45
+#: Opacity of the upper body in see-through mode.
+SEE_THROUGH_OPACITY = 0.3
 
 
 def _lift(points: np.ndarray, z: float) -> np.ndarray:
@@ -80,15 +84,24 @@ class _RobotNodes:
 
     def __init__(self, server: viser.ViserServer, root: str, opacity: float | None,
                  tint: tuple[int, int, int] | None) -> None:
+        self.upper_meshes: list = []
         self.root = server.scene.add_frame(root, show_axes=False)
         self.upper = server.scene.add_frame(f"{root}/upper", show_axes=False)
         for part in pepper_parts():
             color = part.color if tint is None else tint
-            name = f"{root}/{part.name}" if part.group == "lower" else f"{root}/upper/{part.name}"
-            vertices = part.vertices
-            server.scene.add_mesh_simple(name, vertices, part.faces, color=color,
-                                         opacity=opacity, flat_shading=False,
-                                         cast_shadow=opacity is None)
+            lower = part.group == "lower"
+            name = f"{root}/{part.name}" if lower else f"{root}/upper/{part.name}"
+            # The skirt is see-through so that D, D', D'' and the CoP under it stay visible.
+            alpha = opacity if opacity is not None else (BASE_OPACITY if lower else None)
+            mesh = server.scene.add_mesh_simple(name, part.vertices, part.faces, color=color,
+                                                opacity=alpha, cast_shadow=opacity is None)
+            if not lower and opacity is None:
+                self.upper_meshes.append(mesh)
+
+    def see_through(self, on: bool) -> None:
+        """Make the upper body translucent (to see c and b inside it) or opaque."""
+        for mesh in self.upper_meshes:
+            mesh.opacity = SEE_THROUGH_OPACITY if on else None
 
     def place(self, view: LaneView) -> None:
         robot = view.robot
@@ -122,21 +135,23 @@ class Scene:
         self.ghost.visible = False
         seg = np.zeros((1, 2, 3), dtype=np.float32)
         self.triangle = sc.add_line_segments("/shapes/triangle_D", seg, C_TRIANGLE,
-                                             thickness=0.012)
-        self.circle = sc.add_line_segments("/shapes/circle_D1", seg, C_CIRCLE, thickness=0.006)
+                                             thickness=0.014)
+        self.circle = sc.add_line_segments("/shapes/circle_D1", seg, C_CIRCLE, thickness=0.008)
         self.octagon = sc.add_line_segments("/shapes/octagon_D2", seg, C_OCTAGON,
-                                            thickness=0.01)
+                                            thickness=0.012)
         self.rectangle = sc.add_line_segments("/shapes/rectangle_H", seg, C_RECT,
-                                              thickness=0.008)
+                                              thickness=0.01)
         self.b = sc.add_icosphere("/points/b", radius=0.03, color=C_BASE, subdivisions=2)
         self.c = sc.add_icosphere("/points/c", radius=0.035, color=C_BODY, subdivisions=2)
+        self.c_ground = sc.add_icosphere("/points/c_ground", radius=0.022, color=C_BODY,
+                                         subdivisions=2, scale=(1.0, 1.0, 0.25))
         self.bc = sc.add_line_segments("/points/b_to_c", seg, (90, 90, 110), thickness=0.01)
         self.cop = sc.add_icosphere("/points/cop", radius=0.03, color=C_COP_OK, subdivisions=2,
                                     scale=(1.0, 1.0, 0.3))
         self.cop_color = C_COP_OK
         self.path = sc.add_line_segments("/path/line", seg, C_PATH, thickness=0.012)
         self.waypoints = sc.add_point_cloud("/path/waypoints", np.zeros((1, 3), np.float32),
-                                            C_WAYPOINT, point_size=0.06, point_shape="circle",
+                                            C_WAYPOINT, point_size=0.045, point_shape="circle",
                                             precision="float32")
         self.ref = sc.add_icosphere("/path/reference", radius=0.04, color=C_REF, subdivisions=2)
         self.ref_horizon = sc.add_point_cloud("/path/reference_horizon",
@@ -178,7 +193,9 @@ class Scene:
             self.triangle.points = _polyline(view.triangle, _Z_GROUND, closed=True)
             self.circle.points = _polyline(view.circle, _Z_GROUND)
             self.octagon.points = _polyline(view.octagon, _Z_GROUND * 2, closed=True)
-            self.rectangle.points = _polyline(view.rectangle, view.body_height, closed=True)
+            # H bounds c - b: drawn on the ground around b, with c's ground point inside it.
+            self.rectangle.points = _polyline(view.rectangle, _Z_GROUND * 3, closed=True)
+            self.c_ground.position = (p.body[0], p.body[1], 0.008)
             self.b.position = (p.base[0], p.base[1], view.base_height)
             self.c.position = (p.body[0], p.body[1], view.body_height)
             self.bc.points = np.array([[[p.base[0], p.base[1], view.base_height],
