@@ -27,6 +27,7 @@ Failure never stops the loop and never yields NaN. The fallbacks, in order:
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -76,6 +77,12 @@ class Plan:
         return self.problem.horizon(self.x, self.theta)
 
 
+def _is_finite(state: RobotState) -> bool:
+    """``state.is_finite()`` without numpy's wrappers (math for the scalars, ndarray.all)."""
+    return (math.isfinite(state.yaw) and math.isfinite(state.yaw_rate)
+            and bool(np.isfinite(state.base).all()) and bool(np.isfinite(state.body).all()))
+
+
 class _SoftQP:
     """The always-feasible fallback QP: ``lo <= V x - s <= hi`` with slack cost rho/2 |s|^2."""
 
@@ -102,12 +109,22 @@ class Controller:
     Args:
         config: the whole configuration (weights, model, horizon, period, limits, solver).
         shortcut: take the unconstrained optimum when it satisfies every row (exact).
+        problem: the QP for ``config`` if already built (``MPCProblem.reweighted``; see
+            :meth:`retuned`); built from ``config`` when None.
+
+    Attributes:
+        last_build_time: wall time (s) of the last step's yaw plan, linear term and bounds;
+            ``Plan.solve_time`` minus it is the shortcut check and the solve.
     """
 
-    def __init__(self, config: Config, shortcut: bool = True) -> None:
+    def __init__(self, config: Config, shortcut: bool = True,
+                 problem: MPCProblem | None = None) -> None:
         self.config = config
         self.shortcut = shortcut
-        self.problem = p = MPCProblem(config)
+        if problem is not None and problem.config != config:
+            raise ValueError("problem was built for another configuration")
+        self.problem = p = MPCProblem(config) if problem is None else problem
+        self.last_build_time = 0.0
         self.backend = make_backend(config.controller.solver, p.hessian, p.constraint_matrix)
         # Unconstrained optimum x_u = K theta (one mat-vec per period).
         self._unconstrained_map = -np.linalg.solve(p.hessian, p.gradient_map)
@@ -117,6 +134,19 @@ class Controller:
         self._last_finite: RobotState | None = None
         self._reference_yaw: float | None = None
         self.failures = 0
+
+    def retuned(self, config: Config) -> Controller:
+        """A new controller for ``config``, equal to ``Controller(config, self.shortcut)``.
+
+        When ``config`` changes only the weights (or keys the QP does not read: solver,
+        loop, yaw, sim), the prediction and constraint matrices are reused
+        (``MPCProblem.reweighted``), which is several times cheaper than a rebuild: this is
+        the path for a weight slider. The new controller starts fresh (no held heading, no
+        open-loop prediction), as a constructed one does.
+        """
+        if self.problem.same_structure(config):
+            return Controller(config, self.shortcut, self.problem.reweighted(config))
+        return Controller(config, self.shortcut)
 
     # ----------------------------------------------------------------- state
 
@@ -137,7 +167,7 @@ class Controller:
         """The state to plan from, and whether it is usable (finite)."""
         open_loop = self.config.controller.loop == "open"
         state = self._predicted if (open_loop and self._predicted is not None) else measured
-        if not state.is_finite():
+        if not _is_finite(state):
             if self._last_finite is None:
                 return RobotState.at_rest(np.zeros(2)), False
             return self._last_finite, False
@@ -162,10 +192,16 @@ class Controller:
         # Yaw over the horizon (planned before the QP, so H's rows stay linear).
         if cfg.controller.yaw == "follow_path":
             desired = desired_headings(reference.velocities, state.yaw)
+        elif state.yaw_rate == 0.0 and state.yaw == self._reference_yaw:
+            # Fixed yaw, heading held, no yaw rate (every period of the paper's runs): what
+            # plan_yaw returns then (its own fast path), without building ``desired``.
+            desired = None
+            yaw, yaw_acc = np.full(p.N, float(state.yaw)), np.zeros(p.N)
         else:
             desired = np.full(p.N, self._reference_yaw)
-        yaw, yaw_acc = plan_yaw(state.yaw, state.yaw_rate, desired, T,
-                                cfg.limits.yaw_rate, cfg.limits.yaw_acceleration)
+        if desired is not None:
+            yaw, yaw_acc = plan_yaw(state.yaw, state.yaw_rate, desired, T,
+                                    cfg.limits.yaw_rate, cfg.limits.yaw_acceleration)
         vector_map = None
         if cfg.controller.yaw == "follow_path" and p.two_mass:
             # H turns with the base: its rows use the planned yaw at each sample.
@@ -176,6 +212,7 @@ class Controller:
 
         theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
         g, lo, hi = p.vectors(theta, vector_map)
+        self.last_build_time = time.perf_counter() - start
         x, status, solver_status, iterations = self._solve(theta, g, lo, hi, usable)
         elapsed = time.perf_counter() - start
 
@@ -185,10 +222,13 @@ class Controller:
                           yaw_acceleration=float(yaw_acc[0]))
         if status != "solved":
             self.failures += 1
-        # Open loop feeds back its own prediction of the next state.
-        self._predicted = RobotState(
-            base=integrate(state.base, base_jerk, T), body=integrate(state.body, body_jerk, T),
-            yaw=float(yaw[0]), yaw_rate=state.yaw_rate + float(yaw_acc[0]) * T)
+        # Open loop feeds back its own prediction of the next state (closed loop never reads
+        # it, so it is not computed there: two integrations and a RobotState a period).
+        if cfg.controller.loop == "open":
+            self._predicted = RobotState(
+                base=integrate(state.base, base_jerk, T),
+                body=integrate(state.body, body_jerk, T),
+                yaw=float(yaw[0]), yaw_rate=state.yaw_rate + float(yaw_acc[0]) * T)
         return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw,
                     p)
 
@@ -217,4 +257,8 @@ class Controller:
     def _feasible(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   tol: float = 1e-9) -> bool:
         v = self._constraints @ x
-        return bool(np.all(v >= lo - tol) and np.all(v <= hi + tol))
+        # Every row within [lo - tol, hi + tol] (NaN fails): count_nonzero is the cheapest
+        # numpy reduction (np.all / ndarray.all go through a Python wrapper), same test.
+        m = v.shape[0]
+        return (np.count_nonzero(v >= lo - tol) == m
+                and np.count_nonzero(v <= hi + tol) == m)

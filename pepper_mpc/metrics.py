@@ -19,7 +19,39 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .controller import FAILURE_STATUSES
-from .geometry import octagon_ratio, support_margin
+from .geometry import octagon_half_widths, support_margin
+
+# D's edge normals (3, 2) in the base frame, built as geometry.support_margin builds them
+# (and used transposed like there: the same matmul gives the same bits).
+_EDGE_NORMALS = np.stack([np.cos(np.radians([0.0, 120.0, 240.0])),
+                          np.sin(np.radians([0.0, 120.0, 240.0]))], axis=1)
+
+
+def point_octagon_ratio(x: float, y: float, half: tuple[float, float, float, float]) -> float:
+    """``geometry.octagon_ratio`` of one point ``(x, y)`` with D'' half widths ``half``.
+
+    Scalar twin of the vectorised function (numpy on a single point costs ~3 us a call; this
+    runs once a period): the rows ``x, y, x + y, x - y`` of OCTAGON_NORMALS; the same
+    arithmetic, so the same value to the bit.
+    """
+    return max(abs(x) / half[0], abs(y) / half[1], abs(x + y) / half[2], abs(x - y) / half[3])
+
+
+def point_support_margin(point: np.ndarray, center: np.ndarray, yaw: float, r: float
+                         ) -> float:
+    """``geometry.support_margin`` of one point (2,) around ``center`` (2,), in m.
+
+    The same value to the bit, about 10x cheaper: inside D (every period of a normal run)
+    it is the distance to the nearest edge, computed with the same operations as the
+    vectorised function; outside, that function itself is called.
+    """
+    d0, d1 = point[0] - center[0], point[1] - center[1]
+    c, s = np.cos(yaw), np.sin(yaw)
+    local = np.array([c * d0 + s * d1, -s * d0 + c * d1])  # in the base frame
+    inside = float((r - local @ _EDGE_NORMALS.T).min())
+    if inside >= 0.0:
+        return inside
+    return float(support_margin(point, center, yaw, r))
 
 
 @dataclass(frozen=True)
@@ -44,6 +76,7 @@ class MetricsAccumulator:
 
     def __init__(self, support_radius: float) -> None:
         self.r = support_radius
+        self._half = tuple(octagon_half_widths(support_radius).tolist())
         self.count = 0
         self._sq = 0.0
         self._max_err = 0.0
@@ -60,9 +93,10 @@ class MetricsAccumulator:
         self.count += 1
         self._sq += err * err
         self._max_err = max(self._max_err, err)
-        rel = cop - base
-        self._max_ratio = max(self._max_ratio, float(octagon_ratio(rel, self.r)))
-        self._min_margin = min(self._min_margin, float(support_margin(cop, base, yaw, self.r)))
+        # Scalar twins of geometry.octagon_ratio / support_margin: one point a period.
+        rel_x, rel_y = float(cop[0] - base[0]), float(cop[1] - base[1])
+        self._max_ratio = max(self._max_ratio, point_octagon_ratio(rel_x, rel_y, self._half))
+        self._min_margin = min(self._min_margin, point_support_margin(cop, base, yaw, self.r))
         self._max_offset = max(self._max_offset,
                                math.hypot(body[0] - base[0], body[1] - base[1]))
         self._failures += status in FAILURE_STATUSES

@@ -36,11 +36,12 @@ work: one matrix-vector product.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Config
+from .config import Config, WeightsConfig
 from .geometry import OCTAGON_NORMALS, octagon_half_widths
 from .prediction import CopPrediction, Prediction
 
@@ -169,25 +170,16 @@ class MPCProblem:
         self._base_pos, self._body_pos, self._cop_rel, self._body_rel = (
             base_pos, body_pos, cop_rel, body_rel)
 
-        # ---- objectives: residuals and weights ----
-        w = config.weights
-        residuals: list[tuple[float, _Affine]] = []
+        # ---- objectives: residuals (their weights are applied in _set_objective) ----
+        exprs: list[_Affine] = []
         for ax in (0, 1):
-            residuals.append((w.alpha1, _combine(base_vel[ax], ref_v[ax], 1, -1, xl, pl)))
-            residuals.append((w.alpha2, _combine(base_pos[ax], ref_p[ax], 1, -1, xl, pl)))
-            residuals.append((w.alpha3 * w.zeta_f, cop_rel[ax]))
+            exprs.append(_combine(base_vel[ax], ref_v[ax], 1, -1, xl, pl))
+            exprs.append(_combine(base_pos[ax], ref_p[ax], 1, -1, xl, pl))
+            exprs.append(cop_rel[ax])
             if self.two_mass:
-                residuals.append((w.alpha3 * (1.0 - w.zeta_f), body_rel[ax]))
+                exprs.append(body_rel[ax])
+        self._residual_exprs = exprs
         n = xl.size
-        H = w.alpha4 * np.eye(n)
-        G = np.zeros((n, pl.size))
-        for weight, r in residuals:
-            if weight != 0.0:
-                H += weight * r.A.T @ r.A
-                G += weight * r.A.T @ r.E
-        self.hessian = 0.5 * (H + H.T)
-        self.gradient_map = G
-        self._residuals = residuals
 
         # ---- constraints ----
         lim, robot = config.limits, config.robot
@@ -216,11 +208,67 @@ class MPCProblem:
         self.row_scale = 1.0 / np.where(norms > 0, norms, 1.0)
         self.constraint_matrix = np.asfortranarray(V * self.row_scale[:, None])
         self._bound = bound * self.row_scale
-        # One matrix maps theta to [gradient; scaled F theta]: a period is one mat-vec.
-        self._vector_map = np.vstack([G, F * self.row_scale[:, None]])
-        for a in (self.hessian, self.constraint_matrix, self._vector_map, self._bound,
+        self._neg_bound = -self._bound  # lo = -bound - shift, negated once
+        self._bound_map = F * self.row_scale[:, None]
+        for a in (self.constraint_matrix, self._bound, self._neg_bound, self._bound_map,
                   self.row_scale):
             a.flags.writeable = False
+        self._set_objective(config.weights)
+        # Per-period constants: the size of X and the indices of the first jerks.
+        self._n = n
+        self._first_base = np.array([xl.base(0).start, xl.base(1).start])
+        self._first_body = np.array([xl.body(0).start, xl.body(1).start])
+
+    def _weighted_residuals(self, w: WeightsConfig) -> list[tuple[float, _Affine]]:
+        """(weight, residual) pairs of O1-O3, per axis: O1, O2, O3 CoP, O3 body (2-mass)."""
+        per_axis = 4 if self.two_mass else 3
+        weights = (w.alpha1, w.alpha2, w.alpha3 * w.zeta_f, w.alpha3 * (1.0 - w.zeta_f))
+        return [(weights[k % per_axis], r) for k, r in enumerate(self._residual_exprs)]
+
+    def _set_objective(self, w: WeightsConfig) -> None:
+        """Hessian, gradient map and the per-period vector map for weights ``w``."""
+        residuals = self._weighted_residuals(w)
+        n, pl = self.variables.size, self.parameters
+        H = w.alpha4 * np.eye(n)
+        G = np.zeros((n, pl.size))
+        for weight, r in residuals:
+            if weight != 0.0:
+                H += weight * r.A.T @ r.A
+                G += weight * r.A.T @ r.E
+        self.hessian = 0.5 * (H + H.T)
+        self.gradient_map = G
+        self._residuals = residuals
+        # One matrix maps theta to [gradient; scaled F theta]: a period is one mat-vec.
+        self._vector_map = np.vstack([G, self._bound_map])
+        for a in (self.hessian, self._vector_map):
+            a.flags.writeable = False
+
+    def reweighted(self, config: Config) -> MPCProblem:
+        """The problem for ``config``, which differs from this one's only in the weights or
+        in keys the QP does not read (solver, loop, yaw, sim, path).
+
+        Only the Hessian and the linear-term map are rebuilt: the prediction, the
+        constraints and their bounds do not depend on the weights. The result equals
+        ``MPCProblem(config)`` bit for bit (the same code computes the objective).
+
+        Raises:
+            ValueError: ``config`` changes the model, horizon, period, robot or limits.
+        """
+        if not self.same_structure(config):
+            raise ValueError("reweighted: the new configuration changes more than weights")
+        new = copy.copy(self)
+        new.config = config
+        new._set_objective(config.weights)
+        return new
+
+    def same_structure(self, config: Config) -> bool:
+        """Whether ``config`` gives this problem's constraints and prediction (everything
+        but the weights): same robot, limits, horizon, period and model."""
+        a, b = self.config, config
+        return (a.robot == b.robot and a.limits == b.limits
+                and a.controller.horizon == b.controller.horizon
+                and a.controller.period == b.controller.period
+                and a.controller.model == b.controller.model)
 
     @staticmethod
     def _rows(items: list[tuple[_Affine, float]]) -> tuple[tuple[np.ndarray, np.ndarray],
@@ -253,9 +301,9 @@ class MPCProblem:
         ``vector_map`` is the one :meth:`turned` returns in ``follow_path`` yaw mode.
         """
         out = (self._vector_map if vector_map is None else vector_map) @ theta
-        n = self.size
+        n = self._n
         g, shift = out[:n], out[n:]
-        return g, -self._bound - shift, self._bound - shift
+        return g, self._neg_bound - shift, self._bound - shift
 
     def turned(self, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Constraint matrix and vector map with H's rows turned by the predicted yaw (N,).
@@ -311,7 +359,5 @@ class MPCProblem:
 
     def first_jerks(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Jerk of the first period for the base and the body, each (2,)."""
-        xl = self.variables
-        base = np.array([x[xl.base(0).start], x[xl.base(1).start]])
-        body = np.array([x[xl.body(0).start], x[xl.body(1).start]])
-        return base, body
+        # Fancy indexing copies: the same (2,) arrays as picking the block starts one by one.
+        return x[self._first_base], x[self._first_body]

@@ -95,15 +95,20 @@ class Path:
         if self.closed:
             s = np.mod(s, self.length)
         s = np.maximum(s, 0.0)
-        idx = np.searchsorted(self._cumulative, s, side="right") - 1  # outgoing segment
-        idx = np.clip(idx, 0, len(self._lengths) - 1)
-        local = (s - self._cumulative[idx])[..., None]
-        point = self._starts[idx] + local * self._tangents[idx]
-        tangent = self._tangents[idx].copy()
+        # This runs every control period (Path.window), so it uses ndarray methods and
+        # ufuncs: searchsorted/take as methods and two ufuncs for the clip cost a quarter of
+        # np.searchsorted, fancy indexing and np.clip (their Python wrappers), same values.
+        cumulative = self._cumulative
+        idx = cumulative.searchsorted(s, "right") - 1  # outgoing segment
+        idx = np.minimum(np.maximum(idx, 0), len(self._lengths) - 1)
+        local = (s - cumulative.take(idx))[..., None]
+        tangent = self._tangents.take(idx, axis=0)  # a new array (take copies)
+        point = self._starts.take(idx, axis=0) + local * tangent
         if not self.closed:
             past = s >= self.length
-            point = np.where(past[..., None], self._end, point)
-            tangent = np.where(past[..., None], 0.0, tangent)
+            if past.any():  # np.where with no True would only copy
+                point = np.where(past[..., None], self._end, point)
+                tangent = np.where(past[..., None], 0.0, tangent)
         return point, tangent
 
     def sample(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:

@@ -146,10 +146,10 @@ class DaqpBackend(QPBackend):
         self._setup = False
 
     def _solve(self, g, lo, hi):
-        g = np.ascontiguousarray(g)
-        lo = np.ascontiguousarray(lo)
-        hi = np.ascontiguousarray(hi)
         if not self._setup:
+            g = np.ascontiguousarray(g)
+            lo = np.ascontiguousarray(lo)
+            hi = np.ascontiguousarray(hi)
             flag = self._model.setup(self._H, g, self._A, hi, lo)
             if isinstance(flag, tuple):
                 flag = flag[0]
@@ -157,6 +157,7 @@ class DaqpBackend(QPBackend):
                 return None, f"failed: daqp setup {flag}", 0
             self._setup = True
         else:
+            # Model.update makes its own contiguous copies where needed.
             flag = self._model.update(f=g, bupper=hi, blower=lo)
             if flag is not None and flag < 0:
                 return None, f"failed: daqp update {flag}", 0

@@ -46,6 +46,12 @@ def plan_yaw(yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: f
     wobble below 1e-3 rad near the target.
     """
     n = len(desired)
+    if rate == 0.0 and bool((desired == yaw).all()):
+        # Fast path (every period of ``fixed`` mode once the heading is held): with zero
+        # error and zero rate the loop below computes brake = 0 (sqrt(T*T/4) == T/2 exactly
+        # in IEEE arithmetic), target = acc = new_rate = 0, so the yaw stays and the
+        # acceleration is 0 at every sample; the same numbers without n Python iterations.
+        return np.full(n, float(yaw)), np.zeros(n)
     yaws, accs = np.empty(n), np.empty(n)
     for i in range(n):
         err = desired[i] - yaw - T * rate / 2.0
