@@ -238,6 +238,20 @@ class Lane:
         self.error = ""
         self.plan_for(path, replace=False)
 
+    def fork_from(self, other: Lane) -> None:
+        """Share ``other``'s past: the ghost starts from the main robot's state, so its
+        history before the fork is the main's (time, rows, trails; the current row is its
+        own plan)."""
+        self.t = other.t
+        own = self.rows[-1]
+        own[COLUMNS.index("t")] = other.t
+        self.rows.clear()
+        self.rows.extend(list(other.rows)[:-1])
+        self.rows.append(own)
+        self.trail_base.extend(other.trail_base)
+        self.trail_cop.extend(other.trail_cop)
+        self.periods = other.periods
+
     def reconfigure(self, config: Config, path: Path) -> None:
         """Apply a new configuration between periods and re-plan the coming period."""
         old = self.config
@@ -878,7 +892,7 @@ class Session:
                     try:
                         ghost = Lane("ghost", config, self.path, ghost_preset, start,
                                      self.main.s)
-                        ghost.t = self.main.t
+                        ghost.fork_from(self.main)
                         self.ghost = ghost
                     except Exception as exc:  # noqa: BLE001 - shown in the page
                         self._message = f"compare: not started ({type(exc).__name__}: {exc})"

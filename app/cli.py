@@ -35,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="initial path: 'loop' or a named scenario (default: the preset's "
                         "path, else 'loop')")
     parser.add_argument("--paused", action="store_true", help="start paused")
+    parser.add_argument("--sim-speed", type=_sim_speed, default=1.0, metavar="X",
+                        help="simulated seconds per wall second (default 1)")
     parser.add_argument("--max-seconds", type=_seconds, default=None, metavar="S",
                         help="stop by itself after S wall seconds (tests, demos)")
 
@@ -46,6 +48,17 @@ def _seconds(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
     if not (math.isfinite(value) and 0.0 < value <= 7 * 24 * 3600):
         raise argparse.ArgumentTypeError(f"must be > 0 and at most a week, got {text!r}")
+    return value
+
+
+def _sim_speed(text: str) -> float:
+    lo, hi = 0.05, 8.0  # backend.SIM_SPEED_RANGE (not imported: keeps --help light)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a factor, got {text!r}") from None
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {text!r}")
     return value
 
 
@@ -159,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     dash = Dashboard(args.host, args.port, args.presets_dir, config, preset,
                      playing=not args.paused, scenario=args.scenario)
+    dash.session.set_sim_speed(args.sim_speed)
     host = args.host if ":" not in args.host else f"[{args.host}]"
     print(f"http://{host}:{dash.port}/", flush=True)
     print(f"pepper-mpc dashboard: preset {preset!r}, user presets in {store.user_dir}; "

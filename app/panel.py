@@ -13,6 +13,7 @@ Labels use the paper's names (``alpha_1`` .. ``alpha_4``, ``zeta_f``, ``horizon 
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -227,7 +228,9 @@ class Panel:
         self._last_plot = 0.0
         self._path_seen: Any = None
         self._gizmos: list[Any] = []
+        self._gizmo_lock = threading.Lock()  # the frame loop and callbacks both rebuild them
         self._draw_callback: Any = None
+        self._fallen = False
 
         with gui.add_folder("Run"):
             self.play = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
@@ -514,6 +517,10 @@ class Panel:
                                   save_immediately=True)
 
     def _rebuild_gizmos(self, force: bool = False) -> None:
+        with self._gizmo_lock:
+            self._rebuild_gizmos_locked(force)
+
+    def _rebuild_gizmos_locked(self, force: bool) -> None:
         path = self.session.desired_config().path
         waypoints = np.asarray(path.waypoints if path is not None else [], dtype=float)
         want = self.drag_mode.value and len(waypoints) <= MAX_GIZMOS
@@ -595,6 +602,13 @@ class Panel:
                 self.ghost_weights.sync(ghost)
         if (snap.ghost is not None) != self.compare.value and ghost is None:
             self.compare.value = False
+        fallen = snap.main.fallen or (snap.ghost is not None and snap.ghost.fallen)
+        if fallen and not self._fallen:
+            who = "The robot" if snap.main.fallen else "The ghost robot"
+            for client in self.server.get_clients().values():
+                client.add_notification(f"{who} fell", f"at t = {snap.time:.1f} s: reset to "
+                                        "continue", color="red", auto_close_seconds=10.0)
+        self._fallen = fallen
         label = "Pause" if snap.playing else "Play"
         if self.play.label != label:
             self.play.label = label

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from pepper_mpc.config import PathConfig, default_config
+from pepper_mpc.runner import COLUMNS
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -161,3 +162,44 @@ def test_saving_a_preset_writes_the_file(page, running) -> None:
     from pepper_mpc.config import load_config
 
     assert load_config(file) == running.dash.session.desired_config()
+
+
+def _click_checkbox(page, label: str) -> None:
+    page.locator(f'[id="{_input_id(page, label)}"]').check()
+
+
+def test_clicks_on_the_ground_add_waypoints_and_the_robot_follows(page, running) -> None:
+    session = running.dash.session
+    _click_checkbox(page, "draw mode")
+    assert _wait(lambda: running.dash.panel._draw_callback is not None)
+    page.get_by_role("button", name="Clear").click()
+    assert _wait(lambda: len(session.desired_config().path.waypoints) == 1)
+    # The 3D view is the largest canvas (the uPlot charts are canvases too).
+    boxes = [c.bounding_box() for c in page.locator("canvas").all()]
+    box = max((b for b in boxes if b), key=lambda b: b["width"] * b["height"])
+    # Two clicks in the free middle of the view (the panels cover its sides).
+    for fx, fy in ((0.5, 0.5), (0.44, 0.6)):
+        page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
+        time.sleep(0.3)
+    assert _wait(lambda: len(session.desired_config().path.waypoints) == 3), \
+        session.desired_config().path.waypoints
+    target = np.array(session.desired_config().path.waypoints[1])
+    start = _robot_xy(page)
+    session.set_sim_speed(4.0)
+    session.play()
+    assert _wait(lambda: np.linalg.norm(_robot_xy(page) - target)
+                 < np.linalg.norm(start - target) - 0.3), (start, target, _robot_xy(page))
+
+
+def test_csv_download(page, running) -> None:
+    session = running.dash.session
+    for _ in range(5):
+        session.step()
+    assert _wait(lambda: session.snapshot().time >= 0.5 - 1e-9)
+    with page.expect_download(timeout=20_000) as info:
+        page.get_by_role("button", name="Download run CSV").click()
+    download = info.value
+    assert download.suggested_filename == "run.csv"
+    lines = Path(download.path()).read_text().strip().splitlines()
+    assert lines[0].split(",") == list(COLUMNS)
+    assert len(lines) == 1 + 6  # t = 0 .. 0.5 s
