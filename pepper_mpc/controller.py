@@ -78,9 +78,12 @@ class Plan:
 
 
 def _is_finite(state: RobotState) -> bool:
-    """``state.is_finite()`` without numpy's wrappers (math for the scalars, ndarray.all)."""
-    return (math.isfinite(state.yaw) and math.isfinite(state.yaw_rate)
-            and bool(np.isfinite(state.base).all()) and bool(np.isfinite(state.body).all()))
+    """``state.is_finite()``, cheaper: math for the scalars, count_nonzero for the arrays
+    (np.all / ndarray.all go through a Python wrapper; this runs every period)."""
+    if not (math.isfinite(state.yaw) and math.isfinite(state.yaw_rate)):
+        return False
+    base, body = np.isfinite(state.base), np.isfinite(state.body)
+    return np.count_nonzero(base) == base.size and np.count_nonzero(body) == body.size
 
 
 class _SoftQP:

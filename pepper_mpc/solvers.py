@@ -68,7 +68,8 @@ class QPBackend(ABC):
             return SolveResult(None, f"failed: {type(exc).__name__}", 0,
                                time.perf_counter() - start)
         elapsed = time.perf_counter() - start
-        if x is not None and not np.isfinite(x).all():
+        # count_nonzero: the cheapest "all finite" (np.all has a Python wrapper).
+        if x is not None and np.count_nonzero(np.isfinite(x)) != x.size:
             return SolveResult(None, "numerics", iterations, elapsed)
         return SolveResult(x, status, iterations, elapsed)
 
