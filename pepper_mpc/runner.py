@@ -26,6 +26,7 @@ import numpy as np
 
 from .config import Config
 from .controller import Controller, Plan
+from .files import new_file_mode
 from .metrics import Metrics, MetricsAccumulator
 from .model import RobotState
 from .reference import Scenario
@@ -83,6 +84,7 @@ class CsvWriter:
         os.fsync(self._file.fileno())
         self._file.close()
         if exc_type is None:
+            os.chmod(self._tmp, new_file_mode(self.path))
             os.replace(self._tmp, self.path)
         else:
             os.unlink(self._tmp)

@@ -67,3 +67,20 @@ def test_csv_writer_is_atomic(tmp_path) -> None:
             raise RuntimeError("killed mid-run")
     assert target.read_text() == "old contents\n"
     assert [p.name for p in tmp_path.iterdir()] == ["keep.csv"]
+
+
+def test_written_files_are_readable_by_others(tmp_path) -> None:
+    import os
+    import stat
+
+    from pepper_mpc.files import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+        with CsvWriter(tmp_path / "b.csv") as writer:
+            writer.write([0.0] * len(COLUMNS))
+    finally:
+        os.umask(old)
+    for name in ("a.txt", "b.csv"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644
