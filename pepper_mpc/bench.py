@@ -117,6 +117,7 @@ class Variant:
         self.T = config.controller.period
         self.failures = 0
         self.shortcuts = 0
+        self.took_shortcut: list[bool] = []  # per step, for the controller variants
 
     def reset(self) -> None:
         """A new run starts."""
@@ -184,7 +185,9 @@ class ControllerVariant(Variant):
         plan = self.controller.step(state, window)
         build = self.controller.last_build_time
         self.failures += plan.status != "solved"
-        self.shortcuts += plan.solver_status == "shortcut"
+        shortcut = plan.solver_status == "shortcut"
+        self.shortcuts += shortcut
+        self.took_shortcut.append(shortcut)
         return plan.command, build, plan.solve_time - build
 
 
@@ -309,6 +312,10 @@ def measure_variants(config: Config, scenario: Scenario, rounds: int) -> dict[st
         }
         if isinstance(v, FloorVariant):
             out[v.key]["method"] = v.method
+        if v.shortcuts:  # the two kinds of period apart: the median falls between them
+            taken = np.array(v.took_shortcut)
+            out[v.key]["shortcut_periods_us"] = _stats(t[taken, 0])
+            out[v.key]["solver_periods_us"] = _stats(t[~taken, 0])
     base_median = out["baseline"]["total_us"]["median"]
     floor_median = out["floor"]["total_us"]["median"]
     for entry in out.values():
@@ -579,6 +586,12 @@ def format_table(result: dict[str, Any]) -> str:
     worst = result["max_trajectory_diff"]
     lines += ["", f"Largest base-trajectory difference between constrained variants: "
               f"{_fmt_small(worst['m'])} m ({' vs '.join(worst['between'])})."]
+    for entry in result["variants"].values():
+        if "shortcut_periods_us" in entry:
+            a, b = entry["shortcut_periods_us"], entry["solver_periods_us"]
+            lines.append(f"{entry['label']}: shortcut periods {_fmt(a['median'], 1)} / "
+                         f"{_fmt(a['p99'], 1)} us, solver periods {_fmt(b['median'], 1)} / "
+                         f"{_fmt(b['p99'], 1)} us (median / p99).")
 
     lines += ["", "| closed loop (runner) | solver | periods/s | real-time factor "
               "| periods per CPU-second |", "|---|---|---|---|---|"]

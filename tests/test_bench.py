@@ -72,6 +72,9 @@ def test_quick_bench_writes_every_promised_key(bench) -> None:
     # The shortcut is taken only by the variants that have it.
     assert result["variants"]["daqp"]["shortcut_share"] > 0
     assert result["variants"]["daqp_noshortcut"]["shortcut_share"] == 0
+    for key in ("daqp", "piqp"):  # the two kinds of period, apart
+        _stats_ok(result["variants"][key]["shortcut_periods_us"])
+        _stats_ok(result["variants"][key]["solver_periods_us"])
     for kind in ("kinematic", "dynamic"):
         for solver in ("daqp", "piqp"):
             e = result["throughput"][kind][solver]
