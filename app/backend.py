@@ -27,6 +27,7 @@ The reference moves by arc length: each period ``s += speed * T`` and the window
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib.util
 import math
@@ -255,7 +256,11 @@ class Lane:
     def reconfigure(self, config: Config, path: Path) -> None:
         """Apply a new configuration between periods and re-plan the coming period."""
         old = self.config
-        controller = Controller(config)  # may raise: then nothing has changed
+        # A weight change reuses the prediction and constraint matrices (several times
+        # cheaper than a rebuild); the run goes on: the new controller takes over the loop
+        # state the current period was planned with (open-loop prediction, held heading).
+        controller = self.controller.retuned(config)  # may raise: then nothing has changed
+        controller.continue_from(self._before_plan)
         if config.sim != old.sim or config.robot != old.robot:
             truth = self.simulator.truth()
             simulator = make_simulator(config)
@@ -289,6 +294,8 @@ class Lane:
         self.truth: PlantState = self.simulator.truth()
         self.ref = self.window(path)
         measured = self.simulator.measure()
+        # The controller's loop state before this plan (shallow: step replaces, not mutates).
+        self._before_plan = copy.copy(self.controller)
         try:
             plan = self.controller.step(measured, self.ref)
             self.error = ""

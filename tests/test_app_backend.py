@@ -321,3 +321,35 @@ def test_preset_without_path_keeps_the_current_path() -> None:
     session.step_once()
     assert session.config.path == DASHBOARD_PATH
     assert session.main.controller.config.weights.alpha3 == 5e4
+
+
+def test_open_loop_weight_change_continues_the_prediction() -> None:
+    """In open loop the retuned controller keeps feeding back its own prediction."""
+    config = dataclasses.replace(default_config(), path=STRAIGHT)
+    config = dataclasses.replace(config, controller=dataclasses.replace(config.controller,
+                                                                        loop="open"))
+    session = Session(config, playing=False)
+    for _ in range(10):
+        session.step_once()
+    session.update_config({"weights": {"alpha2": 1.0}})
+    for _ in range(10):
+        session.step_once()
+    # Independent rollout: the same change made before planning period 10.
+    path = Path.from_config(STRAIGHT)
+    sim = KinematicSimulator(config)
+    sim.reset(RobotState.at_rest(np.zeros(2)))
+    controller, s, bases = Controller(config), 0.0, [np.zeros(2)]
+    for k in range(20):
+        if k == 10:
+            changed = dataclasses.replace(config, weights=dataclasses.replace(config.weights,
+                                                                              alpha2=1.0))
+            new = controller.retuned(changed)
+            new.continue_from(controller)
+            controller = new
+        plan = controller.step(sim.measure(), path.window_at(s, 20, 0.05))
+        sim.step(plan.command)
+        s += 0.05
+        bases.append(sim.truth().base[0].copy())
+    got = np.array([[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]]
+                    for r in session.main.rows])
+    np.testing.assert_allclose(got, np.array(bases), atol=1e-12)
