@@ -69,6 +69,7 @@ class Path:
         self._cumulative = np.concatenate([[0.0], np.cumsum(self._lengths)])
         self.length = float(self._cumulative[-1])
         self._end = chain[-1] if not closed else chain[0]
+        self._indices: dict[int, np.ndarray] = {}
 
     @staticmethod
     def from_config(path: PathConfig) -> Path:
@@ -99,8 +100,10 @@ class Path:
         # ufuncs: searchsorted/take as methods and two ufuncs for the clip cost a quarter of
         # np.searchsorted, fancy indexing and np.clip (their Python wrappers), same values.
         cumulative = self._cumulative
-        idx = cumulative.searchsorted(s, "right") - 1  # outgoing segment
-        idx = np.minimum(np.maximum(idx, 0), len(self._lengths) - 1)
+        # Outgoing segment. s >= 0 and cumulative[0] == 0, so idx >= 0 already; only the
+        # top needs clipping (s at or past the end, or NaN, which sorts last).
+        idx = cumulative.searchsorted(s, "right") - 1
+        idx = np.minimum(idx, len(self._lengths) - 1)
         local = (s - cumulative.take(idx))[..., None]
         tangent = self._tangents.take(idx, axis=0)  # a new array (take copies)
         point = self._starts.take(idx, axis=0) + local * tangent
@@ -118,10 +121,18 @@ class Path:
 
     def window_at(self, s: float, N: int, step: float) -> ReferenceWindow:
         """Reference at arc length ``s`` and at ``s + i * step`` for i = 1..N."""
-        distances = s + step * np.arange(0, N + 1)
+        distances = s + step * self._sample_indices(N)
         points, tangents = self.at_distance(distances)
         velocities = self.speed * tangents
         return ReferenceWindow(points[0], velocities[0], points[1:], velocities[1:])
+
+    def _sample_indices(self, N: int) -> np.ndarray:
+        """``np.arange(0, N + 1)``, kept per N (read-only): Path.window runs every period."""
+        indices = self._indices.get(N)
+        if indices is None:
+            indices = self._indices[N] = np.arange(0, N + 1)
+            indices.flags.writeable = False
+        return indices
 
     def window(self, t: float, N: int, T: float) -> ReferenceWindow:
         """Reference at time ``t`` and at ``t + i T``, i = 1..N."""
