@@ -353,3 +353,32 @@ def test_open_loop_weight_change_continues_the_prediction() -> None:
     got = np.array([[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]]
                     for r in session.main.rows])
     np.testing.assert_allclose(got, np.array(bases), atol=1e-12)
+
+
+@pytest.mark.skipif(not __import__("app.backend").backend.dynamic_available(),
+                    reason="the dynamic plant is not installed")
+def test_push_on_the_dynamic_plant_tips_and_fells_the_robot() -> None:
+    config = dataclasses.replace(default_config(), path=STRAIGHT)
+    session = Session(config, playing=False)
+    session.update_config({"sim": {"kind": "dynamic"}})
+    for _ in range(5):
+        session.step_once()
+    assert session.main.simulator.__class__.__name__ == "DynamicSimulator"
+    session.push(90.0, 60.0, 0.2)  # 60 N to the left for 0.2 s
+    session.step_once()
+    rows = list(session.main.rows)
+    assert rows[-1][COLUMNS.index("push_fy")] == pytest.approx(60.0)
+    assert not session.snapshot().main.fallen
+    session.push(90.0, 2000.0, 0.5)  # far beyond what the robot can take
+    tilts, fallen = [], False
+    for _ in range(30):
+        session.step_once()
+        view = session.snapshot().main
+        tilts.append(view.pose.tilt)
+        fallen = fallen or view.fallen
+    assert fallen and max(tilts) > 1.0
+    assert session.snapshot().main.pose.tilt_edge >= 0
+    # Reset stands it up again.
+    session.reset()
+    session.apply_pending()
+    assert not session.snapshot().main.fallen and session.snapshot().main.pose.tilt == 0.0

@@ -162,6 +162,11 @@ def test_saving_a_preset_writes_the_file(page, running) -> None:
     from pepper_mpc.config import load_config
 
     assert load_config(file) == running.dash.session.desired_config()
+    # Saving again under the same name asks first, and overwrites only when confirmed.
+    running.dash.session.update_config({"weights": {"alpha1": 42.0}})
+    page.get_by_role("button", name="Save preset").click()
+    page.get_by_role("button", name="Overwrite").click()
+    assert _wait(lambda: load_config(file).weights.alpha1 == 42.0)
 
 
 def _click_checkbox(page, label: str) -> None:
