@@ -904,6 +904,8 @@ class Session:
                     except Exception as exc:  # noqa: BLE001 - shown in the page
                         self._message = f"compare: not started ({type(exc).__name__}: {exc})"
                         self.ghost = None
+                        with self._lock:
+                            self._pending.ghost_config = None
                 else:
                     self.ghost = None
 

@@ -555,9 +555,10 @@ class Panel:
     # ----------------------------------------------------------------- compare
 
     def _compare_changed(self, event: Any) -> None:
-        if self.compare.value:
+        running = self.session.desired_ghost()[0] is not None
+        if self.compare.value and not running:
             self._start_ghost(event)
-        else:
+        elif not self.compare.value and running:
             self.session.set_compare(None)
 
     def _start_ghost(self, event: Any) -> None:
@@ -600,8 +601,8 @@ class Panel:
                     self.ghost_weights = _Bound(self, self._ghost_gui, WEIGHTS, ghost=True)
             if self.ghost_weights is not None:
                 self.ghost_weights.sync(ghost)
-        if (snap.ghost is not None) != self.compare.value and ghost is None:
-            self.compare.value = False
+        if self.compare.value != (ghost is not None):
+            self.compare.value = ghost is not None  # started or stopped elsewhere
         fallen = snap.main.fallen or (snap.ghost is not None and snap.ghost.fallen)
         if fallen and not self._fallen:
             who = "The robot" if snap.main.fallen else "The ghost robot"

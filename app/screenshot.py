@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
             camera.look_at = (bx, by, 0.0)
             camera.position = (bx + 0.01, by - 0.35, 1.3)
         else:
-            camera.look_at = (bx - 0.15, by + 0.2, 0.35)
-            camera.position = (bx + 0.95, by - 1.75, 1.55)
+            camera.look_at = (bx - 0.2, by + 0.2, 0.4)
+            camera.position = (bx + 0.85, by - 1.5, 1.45)
         if args.see_through:
             dash.panel.see_through.value = True
         stop = threading.Event()
