@@ -149,8 +149,8 @@ class Dashboard:
             delay = next_frame - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            else:
-                next_frame = time.monotonic()
+            elif delay < -period:
+                next_frame = time.monotonic()  # more than a frame late: do not catch up
 
     def stop(self) -> None:
         self.session.stop()

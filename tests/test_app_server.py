@@ -114,3 +114,24 @@ def test_bad_preset_exits_2(tmp_path: Path) -> None:
          "--presets-dir", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
     assert "nope" in result.stderr
+
+
+def test_compare_and_drag_widgets(dashboard: Dashboard) -> None:
+    panel, session = dashboard.panel, dashboard.session
+    panel.compare.value = True  # ghost preset: paper_set2 by default
+    assert _wait(lambda: session.ghost is not None)
+    assert session.ghost.controller.config.weights.alpha3 == 5e4
+    assert _wait(lambda: panel.ghost_weights is not None)
+    panel.ghost_weights.handles[("weights", "alpha3")].value = 0.0  # log10: alpha_3 = 1
+    assert _wait(lambda: session.ghost.controller.config.weights.alpha3 == pytest.approx(1.0))
+    assert session.main.controller.config.weights.alpha3 == 1.0
+    panel.compare.value = False
+    assert _wait(lambda: session.ghost is None)
+    # One drag gizmo per waypoint, rebuilt when the path changes.
+    panel.drag_mode.value = True
+    count = len(session.desired_config().path.waypoints)
+    assert _wait(lambda: len(panel._gizmos) == count)
+    session.add_waypoint((1.0, 3.0))
+    assert _wait(lambda: len(panel._gizmos) == count + 1)
+    panel.drag_mode.value = False
+    assert _wait(lambda: not panel._gizmos)
