@@ -65,8 +65,8 @@ from .solvers import PiqpBackend
 SCENARIO = "sharp_turn"
 HORIZONS = (10, 20, 40, 80)
 
-#: Targets of issue 6: (key, description, unit, limit); a value at most the limit meets it,
-#: except ``min`` targets (throughput, speed-up) which must reach the limit.
+#: Targets of issue 6: (key, description, unit, limit, kind); a ``max`` target is met by a
+#: value at most the limit, a ``min`` target (throughput, speed-up) by one at least it.
 TARGETS = (
     ("daqp_median_us", "daqp controller median per period", "us", 40.0, "max"),
     ("daqp_p99_us", "daqp controller p99 per period", "us", 200.0, "max"),
@@ -97,9 +97,9 @@ class Effort:
     def of(quick: bool) -> Effort:
         if quick:
             return Effort(rounds=2, horizon_rounds=1, throughput_rounds=2, change_repeats=3,
-                        import_repeats=3)
+                          import_repeats=3)
         return Effort(rounds=15, horizon_rounds=4, throughput_rounds=10, change_repeats=15,
-                    import_repeats=7)
+                      import_repeats=7)
 
 
 # ----------------------------------------------------------------------------- variants
