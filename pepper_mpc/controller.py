@@ -143,7 +143,7 @@ class Controller:
 
         When ``config`` changes only the weights (or keys the QP does not read: solver,
         loop, yaw, sim), the prediction and constraint matrices are reused
-        (``MPCProblem.reweighted``), which is several times cheaper than a rebuild: this is
+        (``MPCProblem.reweighted``): about half the cost of a rebuild at N = 20 (bench). This is
         the path for a weight slider. The new controller starts fresh (no held heading, no
         open-loop prediction), as a constructed one does.
         """
