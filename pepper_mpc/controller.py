@@ -133,7 +133,8 @@ class Controller:
         self._unconstrained_map = -np.linalg.solve(p.hessian, p.gradient_map)
         self._soft: _SoftQP | None = None
         self._constraints = p.constraint_matrix
-        self._predicted: RobotState | None = None
+        self._predicted_state: RobotState | None = None
+        self._prediction_inputs: tuple | None = None
         self._last_finite: RobotState | None = None
         self._reference_yaw: float | None = None
         self.failures = 0
@@ -158,6 +159,22 @@ class Controller:
         self._predicted = None
         self._last_finite = None
         self._reference_yaw = None
+
+    @property
+    def _predicted(self) -> RobotState | None:
+        """The controller's prediction of the state at the start of the next period."""
+        if self._prediction_inputs is not None:
+            base, body, base_jerk, body_jerk, yaw, yaw_rate, T = self._prediction_inputs
+            self._predicted_state = RobotState(
+                base=integrate(base, base_jerk, T), body=integrate(body, body_jerk, T),
+                yaw=yaw, yaw_rate=yaw_rate)
+            self._prediction_inputs = None
+        return self._predicted_state
+
+    @_predicted.setter
+    def _predicted(self, state: RobotState | None) -> None:
+        self._predicted_state = state
+        self._prediction_inputs = None
 
     def continue_from(self, previous: Controller) -> None:
         """Carry the loop state of ``previous`` over (a retuned controller, same run): the
@@ -225,13 +242,18 @@ class Controller:
                           yaw_acceleration=float(yaw_acc[0]))
         if status != "solved":
             self.failures += 1
-        # Open loop feeds back its own prediction of the next state (closed loop never reads
-        # it, so it is not computed there: two integrations and a RobotState a period).
+        # Open loop feeds back its own prediction of the next state. Closed loop only needs
+        # it if a retuned open-loop controller takes the run over (continue_from): there it
+        # is kept as its inputs (copied) and integrated when first read (_predicted),
+        # which saves two integrations and a RobotState a period; same values.
+        yaw_next, rate_next = float(yaw[0]), state.yaw_rate + float(yaw_acc[0]) * T
         if cfg.controller.loop == "open":
             self._predicted = RobotState(
                 base=integrate(state.base, base_jerk, T),
-                body=integrate(state.body, body_jerk, T),
-                yaw=float(yaw[0]), yaw_rate=state.yaw_rate + float(yaw_acc[0]) * T)
+                body=integrate(state.body, body_jerk, T), yaw=yaw_next, yaw_rate=rate_next)
+        else:
+            self._prediction_inputs = (state.base.copy(), state.body.copy(), base_jerk,
+                                       body_jerk, yaw_next, rate_next, T)
         return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw,
                     p)
 

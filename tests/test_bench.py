@@ -21,7 +21,7 @@ from pepper_mpc.config import Config, with_overrides
 from pepper_mpc.controller import Controller
 from pepper_mpc.geometry import octagon_half_widths, octagon_ratio, support_margin
 from pepper_mpc.metrics import point_octagon_ratio, point_support_margin
-from pepper_mpc.model import RobotState
+from pepper_mpc.model import RobotState, integrate
 from pepper_mpc.qp import MPCProblem
 from pepper_mpc.reference import Path as RefPath
 from pepper_mpc.reference import Scenario
@@ -215,3 +215,28 @@ def test_retuned_controller_plans_like_a_new_one() -> None:
 def test_bench_json_goes_to_an_existing_folder_only(tmp_path: Path, capsys) -> None:
     code = main(["bench", "--quick", "--json", str(tmp_path / "missing" / "b.json")])
     assert code == 2 and "missing" in capsys.readouterr().err
+
+
+def test_closed_loop_keeps_the_prediction_an_open_loop_successor_needs() -> None:
+    """Closed loop integrates its prediction only when read (continue_from): the same state
+    as the eager eq 6 integration of the plan's first jerks, to the bit."""
+    cfg = with_overrides(Config(), ["controller.solver=daqp", "controller.yaw=follow_path"])
+    controller = Controller(cfg)
+    path = Scenario.named("sharp_turn").path
+    state = RobotState.at_rest(np.zeros(2))
+    T = cfg.controller.period
+    for k in range(40):
+        plan = controller.step(state, path.window(T * k, 20, T))
+        cmd = plan.command
+        want = RobotState(base=integrate(plan.state.base, cmd.base_jerk, T),
+                          body=integrate(plan.state.body, cmd.body_jerk, T),
+                          yaw=float(plan.yaw[0]),
+                          yaw_rate=plan.state.yaw_rate + cmd.yaw_acceleration * T)
+        successor = controller.retuned(with_overrides(cfg, ["controller.loop=open"]))
+        successor.continue_from(controller)
+        got = successor._predicted
+        np.testing.assert_array_equal(got.base, want.base)
+        np.testing.assert_array_equal(got.body, want.body)
+        assert (got.yaw, got.yaw_rate) == (want.yaw, want.yaw_rate)
+        state = RobotState(base=cmd.base_end(), body=cmd.body_end(), yaw=want.yaw,
+                           yaw_rate=want.yaw_rate)
