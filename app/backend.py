@@ -59,7 +59,7 @@ from pepper_mpc.runner import COLUMNS, csv_text, row_values
 from pepper_mpc.sim import PlantState, Simulator, make_simulator
 from pepper_mpc.solvers import available_backends
 
-from .robot_mesh import RobotPose, robot_pose
+from .robot_mesh import RobotPose, quat_about, robot_pose
 
 #: CSV rows kept per lane: 20 minutes at T = 0.1 s. Older rows are dropped.
 HISTORY_ROWS = 12_000
@@ -132,6 +132,10 @@ class LaneView:
         base_height, body_height: l and h (m). support_radius: r (m).
         triangle: (3, 2) D; circle: (65, 2) D'; octagon: (8, 2) D'' around b (world axes);
         rectangle: (4, 2) H around b (turned with the base in follow_path yaw mode).
+        yaw_wxyz: (4,) the base's heading as a quaternion about z.
+        local_shapes: the same four shapes around the origin, unturned (``triangle`` and,
+            when ``rectangle_turns``, ``rectangle`` then turn with ``yaw_wxyz``): what the
+            scene draws in frames that move with b, so that a frame only moves them.
         cop_ratio: ``geometry.octagon_ratio`` of the CoP (0 centre, 1 on D''), margin_d: signed
             distance (m) of the CoP to D's edges (negative outside: tipping).
         reference: (2,) reference point now; reference_horizon: (N, 2).
@@ -152,6 +156,9 @@ class LaneView:
     circle: np.ndarray
     octagon: np.ndarray
     rectangle: np.ndarray
+    yaw_wxyz: np.ndarray
+    local_shapes: dict[str, np.ndarray]
+    rectangle_turns: bool
     cop_ratio: float
     margin_d: float
     fallen: bool
@@ -416,6 +423,7 @@ class Lane:
         h_yaw = pose.yaw if cfg.controller.yaw == "follow_path" else 0.0
         return {
             "pose": pose, "robot": self.robot_pose(pose),
+            "yaw_wxyz": quat_about(np.array([0.0, 0.0, 1.0]), pose.yaw),
             "triangle": triangle_vertices(b, pose.yaw, r), "circle": circle_points(b, r),
             "octagon": b + octagon_vertices(r),
             "rectangle": rectangle_vertices(b, h_yaw, cfg.robot.body_reach_x,
@@ -423,6 +431,22 @@ class Lane:
             "cop_ratio": float(octagon_ratio(pose.cop - b, r)),
             "margin_d": float(support_margin(pose.cop, b, pose.yaw, r)),
         }
+
+    def local_shapes(self) -> dict[str, np.ndarray]:
+        """D, D', D'' and H around the origin, unturned (they depend on the config only)."""
+        robot = self.config.robot
+        origin = np.zeros(2)
+        if self._local_for is not robot:
+            r = robot.support_radius
+            self._local = {
+                "triangle": triangle_vertices(origin, 0.0, r),
+                "circle": circle_points(origin, r), "octagon": octagon_vertices(r),
+                "rectangle": rectangle_vertices(origin, 0.0, robot.body_reach_x,
+                                                robot.body_reach_y)}
+            self._local_for = robot
+        return self._local
+
+    _local_for: Any = None
 
     def view(self) -> LaneView:
         cfg = self.config
@@ -439,7 +463,8 @@ class Lane:
             horizon_cop=np.asarray(horizon["cop"]),
             trail_base=np.array(self.trail_base).reshape(-1, 2),
             trail_cop=np.array(self.trail_cop).reshape(-1, 2),
-            plots=plots, numbers=self.numbers(plots), **self.shapes(self.pose()),
+            plots=plots, numbers=self.numbers(plots), local_shapes=self.local_shapes(),
+            rectangle_turns=cfg.controller.yaw == "follow_path", **self.shapes(self.pose()),
         )
 
     def robot_pose(self, pose: Pose) -> RobotPose:

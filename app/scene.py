@@ -5,9 +5,12 @@ Every node is created once (:meth:`Scene.__init__`); :meth:`Scene.draw` moves th
 D'', H, the robot's pose, horizons, trails) comes computed in the snapshot; this module only
 lifts 2-D points to a height, joins them into segments and picks colours.
 
-Node names (stable; the browser tests read them): ``/robot`` (the robot frame),
-``/robot/upper`` (the leaning group), ``/ghost``, ``/shapes/*``, ``/points/*``, ``/path/*``,
-``/horizon/*``, ``/trail/*``.
+Node names (stable; the browser tests read them): ``/robot`` (the robot frame, with ``b``),
+``/robot/upper`` (the leaning group, with ``c``), ``/ghost``, ``/shapes`` and
+``/shapes_turning`` (frames at b holding D, D', D'', H), ``/points/*``, ``/path/*``,
+``/horizon/*``, ``/trail/*``. Every frame only moves nodes; vertices are re-sent when they
+change (the path, the horizons and trails once a period, the shapes when the robot's
+dimensions change).
 """
 
 from __future__ import annotations
@@ -103,12 +106,38 @@ class _RobotNodes:
         for mesh in self.upper_meshes:
             mesh.opacity = SEE_THROUGH_OPACITY if on else None
 
+    def add_mass_points(self, server: viser.ViserServer, color_b: tuple[int, int, int],
+                        color_c: tuple[int, int, int], line: tuple[int, int, int]) -> None:
+        """b, c and the line b - c, carried by the robot: c sits on the lean axis at the
+        height h (that is how the pose is computed), b at l under the pivot."""
+        root = self.root.name
+        seg = np.zeros((2, 2, 3), dtype=np.float32)
+        self.b = server.scene.add_icosphere(f"{root}/b", radius=0.03, color=color_b,
+                                            subdivisions=2)
+        self.c = server.scene.add_icosphere(f"{root}/upper/c", radius=0.035, color=color_c,
+                                            subdivisions=2)
+        self.b_to_pivot = server.scene.add_line_segments(f"{root}/b_to_pivot", seg[:1], line,
+                                                         thickness=0.01)
+        self.pivot_to_c = server.scene.add_line_segments(f"{root}/upper/pivot_to_c", seg[:1],
+                                                         line, thickness=0.01)
+        self._heights: tuple[float, float] | None = None
+
     def place(self, view: LaneView) -> None:
         robot = view.robot
         self.root.position = robot.position
         self.root.wxyz = robot.wxyz
         self.upper.position = robot.pivot
         self.upper.wxyz = robot.upper_wxyz
+        heights = (view.base_height, view.body_height)
+        if heights != self._heights:  # l or h changed: move the points along the axis
+            self._heights = heights
+            pivot = float(robot.pivot[2])
+            self.b.position = (0.0, 0.0, view.base_height)
+            self.c.position = (0.0, 0.0, view.body_height - pivot)
+            self.b_to_pivot.points = np.array([[[0, 0, view.base_height], [0, 0, pivot]]],
+                                              np.float32)
+            self.pivot_to_c.points = np.array([[[0, 0, 0], [0, 0, view.body_height - pivot]]],
+                                              np.float32)
 
     @property
     def visible(self) -> bool:
@@ -134,18 +163,25 @@ class Scene:
         self.ghost = _RobotNodes(server, "/ghost", 0.35, C_GHOST)
         self.ghost.visible = False
         seg = np.zeros((1, 2, 3), dtype=np.float32)
-        self.triangle = sc.add_line_segments("/shapes/triangle_D", seg, C_TRIANGLE,
+        self.robot.add_mass_points(server, C_BASE, C_BODY, (90, 90, 110))
+        self.ghost.add_mass_points(server, C_GHOST, C_GHOST, C_GHOST)
+        # The support shapes live in two frames that follow b: D'' and D' in world axes,
+        # D (and H in follow_path yaw mode) turning with the base. A frame only moves them.
+        self.shapes = sc.add_frame("/shapes", show_axes=False)
+        self.shapes_turning = sc.add_frame("/shapes_turning", show_axes=False)
+        self.triangle = sc.add_line_segments("/shapes_turning/triangle_D", seg, C_TRIANGLE,
                                              thickness=0.014)
         self.circle = sc.add_line_segments("/shapes/circle_D1", seg, C_CIRCLE, thickness=0.008)
         self.octagon = sc.add_line_segments("/shapes/octagon_D2", seg, C_OCTAGON,
                                             thickness=0.012)
         self.rectangle = sc.add_line_segments("/shapes/rectangle_H", seg, C_RECT,
                                               thickness=0.01)
-        self.b = sc.add_icosphere("/points/b", radius=0.03, color=C_BASE, subdivisions=2)
-        self.c = sc.add_icosphere("/points/c", radius=0.035, color=C_BODY, subdivisions=2)
+        self.rectangle_turning = sc.add_line_segments("/shapes_turning/rectangle_H", seg,
+                                                      C_RECT, thickness=0.01, visible=False)
+        self._local_shapes: dict[str, np.ndarray] | None = None
+        self._rect_turns = False
         self.c_ground = sc.add_icosphere("/points/c_ground", radius=0.022, color=C_BODY,
                                          subdivisions=2, scale=(1.0, 1.0, 0.25))
-        self.bc = sc.add_line_segments("/points/b_to_c", seg, (90, 90, 110), thickness=0.01)
         self.cop = sc.add_icosphere("/points/cop", radius=0.03, color=C_COP_OK, subdivisions=2,
                                     scale=(1.0, 1.0, 0.3))
         self.cop_color = C_COP_OK
@@ -165,8 +201,6 @@ class Scene:
         self.trail_cop = sc.add_line_segments("/trail/cop", seg, C_COP_OK, thickness=0.008)
         self.g_cop = sc.add_icosphere("/ghost_points/cop", radius=0.03, color=C_GHOST,
                                       subdivisions=2, scale=(1.0, 1.0, 0.3), visible=False)
-        self.g_bc = sc.add_line_segments("/ghost_points/b_to_c", seg, C_GHOST, thickness=0.01,
-                                         visible=False)
         self.g_h_base = sc.add_line_segments("/ghost_horizon/base", seg, C_GHOST,
                                              thickness=0.01, visible=False)
         self.g_trail = sc.add_line_segments("/ghost_trail/base", seg, C_GHOST, thickness=0.008,
@@ -187,19 +221,16 @@ class Scene:
                 self._draw_period(snap)
 
     def _draw_robot(self, view: LaneView, nodes: _RobotNodes) -> None:
+        """Every frame: only node poses move (no geometry is re-sent)."""
         nodes.place(view)
         p = view.pose
         if nodes is self.robot:
-            self.triangle.points = _polyline(view.triangle, _Z_GROUND, closed=True)
-            self.circle.points = _polyline(view.circle, _Z_GROUND)
-            self.octagon.points = _polyline(view.octagon, _Z_GROUND * 2, closed=True)
+            self._shape_geometry(view)
+            self.shapes.position = (p.base[0], p.base[1], 0.0)
+            self.shapes_turning.position = (p.base[0], p.base[1], 0.0)
+            self.shapes_turning.wxyz = view.yaw_wxyz
             # H bounds c - b: drawn on the ground around b, with c's ground point inside it.
-            self.rectangle.points = _polyline(view.rectangle, _Z_GROUND * 3, closed=True)
             self.c_ground.position = (p.body[0], p.body[1], 0.008)
-            self.b.position = (p.base[0], p.base[1], view.base_height)
-            self.c.position = (p.body[0], p.body[1], view.body_height)
-            self.bc.points = np.array([[[p.base[0], p.base[1], view.base_height],
-                                        [p.body[0], p.body[1], view.body_height]]], np.float32)
             self.cop.position = (p.cop[0], p.cop[1], 0.01)
             color = cop_color(view.cop_ratio, view.margin_d)
             if color != self.cop_color:
@@ -207,9 +238,22 @@ class Scene:
                 self.cop_color = color
         else:
             self.g_cop.position = (p.cop[0], p.cop[1], 0.012)
-            self.g_bc.points = np.array([[[p.base[0], p.base[1], view.base_height],
-                                          [p.body[0], p.body[1], view.body_height]]],
-                                        np.float32)
+
+    def _shape_geometry(self, view: LaneView) -> None:
+        """Re-send the shapes' vertices only when r, k_x, k_y or the yaw mode change."""
+        local = view.local_shapes
+        if local is not self._local_shapes:
+            self._local_shapes = local
+            self.triangle.points = _polyline(local["triangle"], _Z_GROUND, closed=True)
+            self.circle.points = _polyline(local["circle"], _Z_GROUND)
+            self.octagon.points = _polyline(local["octagon"], _Z_GROUND * 2, closed=True)
+            rect = _polyline(local["rectangle"], _Z_GROUND * 3, closed=True)
+            self.rectangle.points = rect
+            self.rectangle_turning.points = rect
+        if view.rectangle_turns != self._rect_turns:
+            self._rect_turns = view.rectangle_turns
+            self.rectangle.visible = not view.rectangle_turns
+            self.rectangle_turning.visible = view.rectangle_turns
 
     def _draw_period(self, snap: Snapshot) -> None:
         m = snap.main
@@ -232,7 +276,7 @@ class Scene:
         on = g is not None
         if on != self._ghost_on:
             self._ghost_on = on
-            for node in (self.g_cop, self.g_bc, self.g_h_base, self.g_trail):
+            for node in (self.g_cop, self.g_h_base, self.g_trail):
                 node.visible = on
             self.ghost.visible = on
         if g is not None:
