@@ -138,6 +138,10 @@ ADVANCED = [
 ]
 
 
+#: Set while Panel code sets widgets from the session (their callbacks must not echo back).
+_SYNC = threading.local()
+
+
 def _notify(event: Any, title: str, body: str, error: bool) -> None:
     client = getattr(event, "client", None)
     if client is not None:
@@ -185,6 +189,8 @@ class _Bound:
         return self.panel.session.desired_config()
 
     def _changed(self, event: Any, f: Field, handle: Any) -> None:
+        if getattr(_SYNC, "active", False):
+            return  # fired by sync() itself (same thread): the session is the source
         config = self._config()
         if config is None:
             return
@@ -198,15 +204,21 @@ class _Bound:
             self.sync(self._config())
 
     def sync(self, config: Config | None) -> None:
+        """Show ``config``. A value outside a slider's range shows at the slider's end and
+        is left as it is in the configuration (the callbacks this fires are ignored)."""
         if config is None:
             return
-        for f in self.fields:
-            handle = self.handles[(f.section, f.key)]
-            want = f.to_widget(getattr(getattr(config, f.section), f.key))
-            if f.kind in ("slider", "int", "log"):
-                want = min(f.hi, max(f.lo, want))
-            if not f.same(f.from_widget(handle.value), f.from_widget(want)):
-                handle.value = want
+        _SYNC.active = True
+        try:
+            for f in self.fields:
+                handle = self.handles[(f.section, f.key)]
+                want = f.to_widget(getattr(getattr(config, f.section), f.key))
+                if f.kind in ("slider", "int", "log"):
+                    want = min(f.hi, max(f.lo, want))
+                if not f.same(f.from_widget(handle.value), f.from_widget(want)):
+                    handle.value = want
+        finally:
+            _SYNC.active = False
 
 
 class Panel:
@@ -343,7 +355,8 @@ class Panel:
         return float(path.speed) if path is not None else 0.5
 
     def _ref_speed_changed(self, event: Any) -> None:
-        if math.isclose(self.speed.value, self._path_speed(), abs_tol=1e-9):
+        if getattr(_SYNC, "active", False) or math.isclose(self.speed.value, self._path_speed(),
+                                                            abs_tol=1e-9):
             return
         try:
             self.session.set_speed(float(self.speed.value))
@@ -591,7 +604,11 @@ class Panel:
                 bound.sync(config)
             if config.path is not None and not math.isclose(self.speed.value, config.path.speed,
                                                             abs_tol=1e-9):
-                self.speed.value = float(config.path.speed)
+                _SYNC.active = True
+                try:
+                    self.speed.value = float(min(config.path.speed, 1.4))
+                finally:
+                    _SYNC.active = False
             self.push_folder.visible = config.sim.kind == "dynamic"
         ghost, _ = self.session.desired_ghost()
         if ghost is not self._ghost_seen:

@@ -135,3 +135,16 @@ def test_compare_and_drag_widgets(dashboard: Dashboard) -> None:
     assert _wait(lambda: len(panel._gizmos) == count + 1)
     panel.drag_mode.value = False
     assert _wait(lambda: not panel._gizmos)
+
+
+def test_values_outside_a_slider_range_are_kept(dashboard: Dashboard) -> None:
+    """A preset beyond a slider's range (alpha_1 = 0, N = 150) shows at the slider's end and
+    is not changed by the page."""
+    session = dashboard.session
+    session.update_config({"weights": {"alpha1": 0.0}, "controller": {"horizon": 150}})
+    panel = dashboard.panel
+    assert _wait(lambda: panel.weights.handles[("weights", "alpha1")].value == -3.0)
+    assert _wait(lambda: panel.controller.handles[("controller", "horizon")].value == 100)
+    time.sleep(0.3)
+    assert session.desired_config().weights.alpha1 == 0.0
+    assert session.desired_config().controller.horizon == 150
