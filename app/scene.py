@@ -209,6 +209,7 @@ class Scene:
                                  font_screen_scale=2.0)
         self._seq = -1
         self._ghost_on = False
+        self._path_drawn: object = None
 
     def draw(self, snap: Snapshot) -> None:
         """Place everything: poses every call, the rest when the snapshot is new."""
@@ -257,8 +258,10 @@ class Scene:
 
     def _draw_period(self, snap: Snapshot) -> None:
         m = snap.main
-        self.path.points = _polyline(snap.path_line, _Z_GROUND)
-        self.waypoints.points = _lift(snap.path_waypoints, 0.02)
+        if snap.config.path is not self._path_drawn:  # the path: only when it changes
+            self._path_drawn = snap.config.path
+            self.path.points = _polyline(snap.path_line, _Z_GROUND)
+            self.waypoints.points = _lift(snap.path_waypoints, 0.02)
         self.ref.position = (m.reference[0], m.reference[1], 0.02)
         self.ref_horizon.points = _lift(m.reference_horizon, 0.015)
         self.h_base.points = _polyline(np.vstack([m.pose.base, m.horizon_base]), 0.02)

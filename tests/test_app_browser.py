@@ -208,3 +208,20 @@ def test_csv_download(page, running) -> None:
     lines = Path(download.path()).read_text().strip().splitlines()
     assert lines[0].split(",") == list(COLUMNS)
     assert len(lines) == 1 + 6  # t = 0 .. 0.5 s
+
+
+def test_upload_refuses_a_bad_file_and_loads_a_good_one(page, running, tmp_path) -> None:
+    session = running.dash.session
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("weights: {alpha4: 0}\n")
+    with page.expect_file_chooser() as chooser:
+        page.get_by_role("button", name="Upload YAML").click()
+    chooser.value.set_files(str(bad))
+    assert _wait(lambda: "weights.alpha4" in page.inner_text("body"))
+    assert session.desired_config().weights.alpha4 == 1e-5
+    good = tmp_path / "good.yaml"
+    good.write_text("weights: {alpha3: 250}\n")
+    with page.expect_file_chooser() as chooser:
+        page.get_by_role("button", name="Upload YAML").click()
+    chooser.value.set_files(str(good))
+    assert _wait(lambda: session.main.controller.config.weights.alpha3 == 250.0)
