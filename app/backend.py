@@ -705,6 +705,9 @@ class Session:
     def load_scenario(self, name: str) -> None:
         """Follow a named scenario's path from its start (its pushes too, on the dynamic plant);
         :data:`LOOP_SCENARIO` is the dashboard's own closed loop."""
+        if name not in scenario_names():
+            raise ConfigError(f"unknown scenario (known: {', '.join(scenario_names())})",
+                              "--scenario")
         if name == LOOP_SCENARIO:
             path, pushes = DASHBOARD_PATH, ()
         else:
