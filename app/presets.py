@@ -51,7 +51,7 @@ def validate_name(name: str) -> str:
         raise ConfigError("a preset name may not contain '/', '\\' or '..'", "name")
     if stripped.lower().endswith((".yaml", ".yml")):
         stripped = stripped.rsplit(".", 1)[0]
-    if not _NAME_RE.match(stripped):
+    if not _NAME_RE.fullmatch(stripped):  # "$" alone lets a trailing "\n" in
         raise ConfigError("a preset name uses letters, digits, '_', '-', '.' and spaces, "
                           "and does not start with '.', '-' or a space", "name")
     return stripped
