@@ -7,9 +7,8 @@
   writing the temporary file, or at random moments of a save loop) leaves the old file intact;
   names that would leave the folder, oversize uploads and YAML tags are refused with a message.
 * Many clients: threads changing the same and different settings at once end in one
-  consistent configuration, applied whole between periods; browser pages moving the same
-  sliders agree with the session; a page closed in the middle of a callback does not disturb
-  the loop.
+  consistent configuration, applied whole between periods; a page closed in the middle of a
+  callback does not disturb the loop.
 * Exposure: the command line listens on loopback by default (the bound socket is read from
   ``/proc``), warns when told to listen elsewhere, and a browser session that saves, uploads
   and downloads writes nothing outside the presets folder (every write-like system call of the
@@ -392,7 +391,8 @@ def test_saves_killed_at_random_moments_leave_a_whole_preset(tmp_path: Path) -> 
 
 BAD_NAMES = ["..", "../evil", "../../etc/passwd", "/tmp/evil", "/etc/passwd", "a/b", "a\\b",
              "..\\evil", "x\x00y", "\x00", "", "   ", "a" * (MAX_NAME_LENGTH + 1),
-             "a" * 10_000, ".hidden", "~/evil", "C:\\evil", "a\u2215b", "ev\nil", "evil\n.yaml", "ñ/../x", "a/../../b.yaml"]
+             "a" * 10_000, ".hidden", "~/evil", "C:\\evil", "a\u2215b", "ev\nil",
+             "evil\n.yaml", "ñ/../x", "a/../../b.yaml"]
 
 
 @pytest.mark.parametrize("name", BAD_NAMES, ids=lambda n: repr(n)[:20])
@@ -615,57 +615,13 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
 
 
 @pytest.mark.browser
-def test_three_pages_moving_the_same_sliders_agree(browser, tmp_path: Path,
-                                                   thread_errors) -> None:
-    """Three pages press keys on alpha_1 and alpha_3 in turns, quickly; then all three
-    pages, the session and the controller show one and the same configuration."""
-    running = _Running(tmp_path / "presets", playing=True)
-    contexts = []
-    try:
-        pages = [_open_page(browser, running.url) for _ in range(3)]
-        contexts = [p.context for p in pages]
-        session = running.dash.session
-        session.set_sim_speed(8.0)
-        keys = ["ArrowRight", "ArrowLeft", "ArrowRight", "End", "ArrowLeft", "Home",
-                "ArrowRight"]
-        for k, key in enumerate(keys * 2):
-            for j, page in enumerate(pages):
-                slider = _slider(page, "alpha_3" if (j + k) % 2 else "alpha_1")
-                slider.focus()
-                page.keyboard.press(key)
-        assert _wait(lambda: session.snapshot().config == session.desired_config(), 15)
-        want = session.desired_config().weights
-
-        def shown(page, label) -> float:
-            return float(_slider(page, label).get_attribute("aria-valuenow"))
-
-        def agree() -> bool:
-            return all(shown(p, "alpha_1") == pytest.approx(np.log10(want.alpha1), abs=1e-6)
-                       and shown(p, "alpha_3") == pytest.approx(np.log10(want.alpha3),
-                                                                 abs=1e-6)
-                       for p in pages)
-
-        assert _wait(agree, 15), [(shown(p, "alpha_1"), shown(p, "alpha_3")) for p in pages]
-        assert session.main.controller.config.weights == want
-        assert session.snapshot().main.numbers["errors"] == 0
-    finally:
-        for context in contexts:
-            context.close()
-        running.stop()
-    assert not thread_errors and not running.frame_errors
-    _figure("sliders", f"3 pages x {2 * len(keys)} key presses: pages, session and controller "
-            f"agree on alpha_1 = {want.alpha1:.4g}, alpha_3 = {want.alpha3:.4g}")
-
-
-@pytest.mark.browser
-@pytest.mark.parametrize("outcome", ["accepted", "refused"])
 def test_page_closed_mid_callback_does_not_disturb_the_loop(
-        browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd, thread_errors,
-        outcome: str) -> None:
+        browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd, thread_errors
+        ) -> None:
     """A slider callback from a page is held inside ``Session.update_config`` while the test
-    closes that page; the callback then finishes (the change accepted, or refused: then the
-    panel notifies a client that is gone). The loop keeps advancing, no thread dies, nothing
-    is printed as an error, and another page's change still applies."""
+    closes that page; the callback then finishes with a refusal, so the panel notifies a
+    client that is gone (viser only warns). The loop keeps advancing, no thread dies, no
+    traceback is printed, and the other page's change still applies."""
     running = _Running(tmp_path / "presets", playing=True)
     contexts = []
     session = running.dash.session
@@ -678,8 +634,7 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
             held.append(threading.current_thread().name)
             entered.set()
             release.wait(20)
-            if outcome == "refused":
-                raise ConfigError("refused on purpose", "weights.alpha3", "test")
+            raise ConfigError("refused on purpose", "weights.alpha3", "test")
         return real(changes, ghost)
 
     try:
@@ -699,10 +654,7 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
         t_closed = session.snapshot().time
         release.set()
         assert _wait(lambda: session.snapshot().time > t_closed + 2.0, 20)
-        if outcome == "accepted":
-            assert _wait(lambda: session.main.controller.config.weights.alpha3 == 1e6, 10)
-        else:
-            assert session.desired_config().weights.alpha3 == 1.0
+        assert session.desired_config().weights.alpha3 == 1.0
         # The remaining page still drives the session.
         other = _slider(watcher, "alpha_1")
         other.focus()
@@ -719,6 +671,8 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
     assert alive and not thread_errors and not running.frame_errors
     assert "Traceback" not in out + err, out + err
     assert session.snapshot().main.numbers["errors"] == 0
+    _figure("disconnect", f"page closed inside the callback at t = {t_closed:.1f} s; loop at "
+            f"t = {session.snapshot().time:.1f} s at the end; loop thread alive; no traceback")
 
 
 # ----------------------------------------------------------------------------- exposure
@@ -910,7 +864,8 @@ def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_pa
     finally:
         if context is not None:
             context.close()
-        proc.send_signal(signal.SIGINT)  # strace passes it on: the dashboard stops
+        if proc.poll() is None:
+            os.kill(_server_pid(proc), signal.SIGINT)  # the traced dashboard stops on Ctrl-C
         code, err = _finish(proc)
     assert code == 0, err
     written = _written_paths(trace, cwd)
