@@ -1,47 +1,65 @@
 """Atomic file writes: a temporary file in the same folder, flushed, then renamed.
 
-A process killed mid-write leaves the previous file intact, never a half-written one.
+A process killed mid-write leaves the previous file intact, never a half-written one (a
+killed write may leave its hidden ``.NAME.*.tmp`` file behind; it is never read).
+The new file keeps the old one's permissions, else the usual ``0666`` less the umask.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
+from typing import BinaryIO
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def open_temporary(target: Path) -> tuple[Path, BinaryIO]:
+    """A new, exclusive temporary file beside ``target``, opened for binary writing.
+
+    Created with mode 0666 so that the kernel applies the umask (``mkstemp`` would force
+    0600, and reading the umask means changing it, which races with other threads).
+    """
+    folder = target.parent if str(target.parent) else Path(".")
+    for _ in range(100):
+        tmp = folder / f".{target.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        return tmp, os.fdopen(fd, "wb")
+    raise FileExistsError(f"no free temporary name beside {target}")
 
 
-def new_file_mode(path: Path) -> int:
-    """Permissions for a replacement file: the old file's, else 0666 less the umask
-    (``mkstemp`` alone would leave 0600)."""
+def commit_temporary(tmp: Path, handle: BinaryIO, target: Path) -> None:
+    """Flush ``handle`` to disk, give it the old file's mode and rename it over ``target``."""
+    handle.flush()
+    os.fsync(handle.fileno())
+    handle.close()
     try:
-        return path.stat().st_mode & 0o777
-    except OSError:
-        return 0o666 & ~_umask()
+        os.chmod(tmp, target.stat().st_mode & 0o777)
+    except FileNotFoundError:
+        pass  # a new file: the mode it was created with (0666 less the umask) stands
+    os.replace(tmp, target)
+
+
+def discard_temporary(tmp: Path, handle: BinaryIO) -> None:
+    """Close and remove a temporary file that will not be committed."""
+    handle.close()
+    try:
+        os.unlink(tmp)
+    except FileNotFoundError:
+        pass
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (same-folder temp file + ``os.replace``)."""
     target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    tmp, handle = open_temporary(target)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, new_file_mode(target))
-        os.replace(tmp, target)
+        handle.write(data)
+        commit_temporary(tmp, handle, target)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        discard_temporary(tmp, handle)
         raise
 
 

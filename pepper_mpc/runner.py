@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +24,7 @@ import numpy as np
 
 from .config import Config
 from .controller import Controller, Plan
-from .files import new_file_mode
+from .files import commit_temporary, discard_temporary, open_temporary
 from .metrics import Metrics, MetricsAccumulator
 from .model import RobotState
 from .reference import Scenario
@@ -66,10 +64,8 @@ class CsvWriter:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        folder = self.path.parent if str(self.path.parent) else Path(".")
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                         dir=folder)
-        self._file = os.fdopen(fd, "w", newline="", encoding="utf-8")
+        self._tmp, self._binary = open_temporary(self.path)
+        self._file = io.TextIOWrapper(self._binary, encoding="utf-8", newline="")
         self._csv = csv.writer(self._file, lineterminator="\n")
         self._csv.writerow(COLUMNS)
 
@@ -81,13 +77,10 @@ class CsvWriter:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
         if exc_type is None:
-            os.chmod(self._tmp, new_file_mode(self.path))
-            os.replace(self._tmp, self.path)
+            commit_temporary(self._tmp, self._binary, self.path)
         else:
-            os.unlink(self._tmp)
+            discard_temporary(self._tmp, self._binary)
 
 
 def _format(value) -> str:
