@@ -82,6 +82,9 @@ LOOP_SCENARIO = "loop"
 SIM_SPEED_RANGE = (0.05, 8.0)
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
+_PLOT_COLUMNS = ("t", "ref_x", "ref_y", "base_x", "base_y", "base_vx", "base_vy", "base_ax",
+                 "base_ay", "body_x", "body_y", "cop_x", "cop_y", "solve_us")
+_PLOT_INDEX = tuple(_COL[name] for name in _PLOT_COLUMNS)
 
 
 def dynamic_available() -> bool:
@@ -368,11 +371,12 @@ class Lane:
         Keys: t, base_x, base_y, ref_x, ref_y, cop_rel_x, cop_rel_y, body_rel_x, body_rel_y,
         vx, vy, ax, ay, solve_ms, error (|b - ref|, m).
         """
-        rows = list(self.rows)[-PLOT_ROWS:]
-        if not rows:
+        if not self.rows:
             return {}
-        col = {name: np.array([r[i] for r in rows], dtype=float)
-               for name, i in _COL.items() if name != "qp_status"}
+        count = min(PLOT_ROWS, len(self.rows))
+        tail = [self.rows[i] for i in range(len(self.rows) - count, len(self.rows))]
+        table = np.array([[r[i] for i in _PLOT_INDEX] for r in tail], dtype=float)
+        col = {name: table[:, k] for k, name in enumerate(_PLOT_COLUMNS)}
         return {
             "t": col["t"], "base_x": col["base_x"], "base_y": col["base_y"],
             "ref_x": col["ref_x"], "ref_y": col["ref_y"],
@@ -384,19 +388,19 @@ class Lane:
             "error": np.hypot(col["base_x"] - col["ref_x"], col["base_y"] - col["ref_y"]),
         }
 
-    def numbers(self, plots: dict[str, np.ndarray]) -> dict[str, Any]:
+    def numbers(self, plots: dict[str, np.ndarray], shapes: dict[str, Any]) -> dict[str, Any]:
+        """Live numbers; ``shapes`` is :meth:`shapes` of the current pose (its margins)."""
         t = self.truth
         err = float(np.hypot(*(t.base[0] - self.ref.position)))
-        rel = t.cop - t.base[0]
         window_err = plots.get("error", np.zeros(1))
         solve = plots.get("solve_ms", np.zeros(1))
         return {
             "time": self.t,
             "tracking_error": err,
             "tracking_rms_window": float(np.sqrt(np.mean(window_err ** 2))),
-            "cop_ratio": float(octagon_ratio(rel, self._r)),
+            "cop_ratio": shapes["cop_ratio"],
             "max_cop_ratio": self.max_cop_ratio,
-            "margin_d": float(support_margin(t.cop, t.base[0], t.yaw, self._r)),
+            "margin_d": shapes["margin_d"],
             "status": self.plan.status,
             "solver_status": self.plan.solver_status,
             "failures": self.failures,
@@ -453,6 +457,7 @@ class Lane:
         t = self.truth
         horizon = self.plan.horizon()
         plots = self.plot_series()
+        shapes = self.shapes(self.pose())
         return LaneView(
             label=self.label, preset=self.preset, base_height=cfg.robot.base_height,
             body_height=cfg.robot.body_height, support_radius=cfg.robot.support_radius,
@@ -463,8 +468,8 @@ class Lane:
             horizon_cop=np.asarray(horizon["cop"]),
             trail_base=np.array(self.trail_base).reshape(-1, 2),
             trail_cop=np.array(self.trail_cop).reshape(-1, 2),
-            plots=plots, numbers=self.numbers(plots), local_shapes=self.local_shapes(),
-            rectangle_turns=cfg.controller.yaw == "follow_path", **self.shapes(self.pose()),
+            plots=plots, numbers=self.numbers(plots, shapes), local_shapes=self.local_shapes(),
+            rectangle_turns=cfg.controller.yaw == "follow_path", **shapes,
         )
 
     def robot_pose(self, pose: Pose) -> RobotPose:

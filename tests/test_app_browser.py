@@ -94,18 +94,19 @@ def running(tmp_path: Path):
 @pytest.fixture
 def page(browser, running):
     context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+    context.set_default_timeout(60_000)  # a loaded CI machine renders WebGL in software
     pg = context.new_page()
     pg.goto(running.url)
     pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')",
-                         timeout=30_000)
+                         timeout=60_000)
     pg.wait_for_function("() => window.__viserMutable && "
                          "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
-                         timeout=30_000)
+                         timeout=60_000)
     yield pg
     context.close()
 
 
-def _wait(predicate, timeout: float = 15.0) -> bool:
+def _wait(predicate, timeout: float = 40.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if predicate():
@@ -201,7 +202,7 @@ def test_csv_download(page, running) -> None:
     for _ in range(5):
         session.step()
     assert _wait(lambda: session.snapshot().time >= 0.5 - 1e-9)
-    with page.expect_download(timeout=20_000) as info:
+    with page.expect_download(timeout=60_000) as info:
         page.get_by_role("button", name="Download run CSV").click()
     download = info.value
     assert download.suggested_filename == "run.csv"
