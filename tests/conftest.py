@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -16,3 +18,41 @@ def config() -> Config:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+# ----------------------------------------------------------------------------- browser
+
+#: Debian's Chromium (never ``playwright install``) and the flags checked on this machine.
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
+#: CI sets PEPPER_MPC_REQUIRE_BROWSER=1: a missing browser then fails instead of skipping.
+BROWSER_REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
+
+
+def _browser_missing() -> str:
+    if not os.path.exists(CHROMIUM):
+        return f"{CHROMIUM} not found"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "playwright is not installed"
+    return ""
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """A headless Chromium for one test module (Playwright gives each launch a fresh
+    temporary profile)."""
+    why = _browser_missing()
+    if why:
+        if BROWSER_REQUIRED:
+            pytest.fail(f"PEPPER_MPC_REQUIRE_BROWSER=1 but {why}")
+        pytest.skip(why)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_FLAGS)
+        yield b
+        b.close()

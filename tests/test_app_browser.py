@@ -7,7 +7,6 @@ runs in this process on a free loopback port; one browser serves every test of t
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from pathlib import Path
@@ -18,39 +17,7 @@ import pytest
 from pepper_mpc.config import PathConfig, default_config
 from pepper_mpc.runner import COLUMNS
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--enable-unsafe-swiftshader"]
-REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
-
 pytestmark = pytest.mark.browser
-
-
-def _missing() -> str:
-    if not os.path.exists(CHROMIUM):
-        return f"{CHROMIUM} not found"
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright is not installed"
-    return ""
-
-
-@pytest.fixture(scope="module")
-def browser():
-    why = _missing()
-    if why:
-        if REQUIRED:
-            pytest.fail(f"PEPPER_MPC_REQUIRE_BROWSER=1 but {why}")
-        pytest.skip(why)
-    from playwright.sync_api import sync_playwright
-
-    # Playwright gives every launch a fresh temporary profile (no --user-data-dir here).
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
-        yield b
-        b.close()
 
 
 class _Running:

@@ -46,11 +46,6 @@ from pepper_mpc.config import MAX_PRESET_BYTES, Config, default_config, dump_con
 from pepper_mpc.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--enable-unsafe-swiftshader"]
-REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
 #: Figures printed for the notes (run with ``-s`` to see them).
 FIGURES: dict[str, str] = {}
 
@@ -78,31 +73,6 @@ def _wait(predicate, timeout: float = 15.0, step: float = 0.02) -> bool:
 
 
 # ----------------------------------------------------------------------------- browser
-
-def _browser_missing() -> str:
-    if not os.path.exists(CHROMIUM):
-        return f"{CHROMIUM} not found"
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright is not installed"
-    return ""
-
-
-@pytest.fixture(scope="module")
-def browser():
-    why = _browser_missing()
-    if why:
-        if REQUIRED:
-            pytest.fail(f"PEPPER_MPC_REQUIRE_BROWSER=1 but {why}")
-        pytest.skip(why)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
-        yield b
-        b.close()
-
 
 def _open_page(browser, url: str, downloads: bool = False):
     context = browser.new_context(viewport={"width": 1200, "height": 800},
