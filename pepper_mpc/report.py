@@ -1655,7 +1655,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Make the report; print where it is and the claims' tally. Exit 0."""
+    """Make the report; print where it is and the claims' tally. Exit 0 (2 without
+    matplotlib, checked before any run)."""
+    if importlib.util.find_spec("matplotlib") is None:
+        print("pepper-mpc: error: the report's figures need matplotlib: "
+              "pip install 'pepper-mpc[report]'", file=sys.stderr)
+        return 2
     report = make_report(args.out, quick=args.quick, progress=not args.no_progress,
                          keep_csv=not args.no_csv)
     tally = {True: 0, False: 0, None: 0}
