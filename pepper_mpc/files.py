@@ -1,7 +1,8 @@
 """Atomic file writes: a temporary file in the same folder, flushed, then renamed.
 
-A process killed mid-write leaves the previous file intact, never a half-written one (a
-killed write may leave its hidden ``.NAME.*.tmp`` file behind; it is never read).
+A process killed mid-write leaves the previous file intact, never a half-written one. Its
+hidden ``.NAME.*.tmp`` file is never read, and the next write of the same file removes such
+leftovers once they are an hour old (a younger one may belong to a write in progress).
 The new file keeps the old one's permissions, else the usual ``0666`` less the umask.
 """
 
@@ -9,8 +10,28 @@ from __future__ import annotations
 
 import os
 import secrets
+import time
 from pathlib import Path
 from typing import BinaryIO
+
+#: Age (s) after which a temporary file left by a killed write is removed.
+STALE_TEMPORARY_SECONDS = 3600.0
+
+
+def remove_stale_temporaries(target: Path, older_than: float = STALE_TEMPORARY_SECONDS) -> int:
+    """Remove the ``.NAME.*.tmp`` files of ``target`` older than ``older_than`` seconds;
+    return how many were removed."""
+    folder = target.parent if str(target.parent) else Path(".")
+    removed = 0
+    now = time.time()
+    for leftover in folder.glob(f".{target.name}.*.tmp"):
+        try:
+            if now - leftover.stat().st_mtime > older_than:
+                leftover.unlink()
+                removed += 1
+        except FileNotFoundError:
+            continue  # removed meanwhile by another writer
+    return removed
 
 
 def open_temporary(target: Path) -> tuple[Path, BinaryIO]:
@@ -20,6 +41,7 @@ def open_temporary(target: Path) -> tuple[Path, BinaryIO]:
     0600, and reading the umask means changing it, which races with other threads).
     """
     folder = target.parent if str(target.parent) else Path(".")
+    remove_stale_temporaries(target)
     for _ in range(100):
         tmp = folder / f".{target.name}.{secrets.token_hex(6)}.tmp"
         try:

@@ -84,3 +84,24 @@ def test_written_files_are_readable_by_others(tmp_path) -> None:
         os.umask(old)
     for name in ("a.txt", "b.csv"):
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644
+
+
+def test_leftovers_of_killed_writes_are_removed_once_stale(tmp_path) -> None:
+    import os
+
+    from pepper_mpc.files import atomic_write_text
+
+    target = tmp_path / "p.yaml"
+    old = tmp_path / ".p.yaml.0123456789ab.tmp"
+    young = tmp_path / ".p.yaml.ba9876543210.tmp"
+    other = tmp_path / ".q.yaml.0123456789ab.tmp"
+    for f in (old, young, other):
+        f.write_text("half")
+    two_hours_ago = os.path.getmtime(old) - 7200
+    os.utime(old, (two_hours_ago, two_hours_ago))
+    os.utime(other, (two_hours_ago, two_hours_ago))
+    atomic_write_text(target, "whole")
+    assert target.read_text() == "whole"
+    assert not old.exists()  # stale leftover of this file: removed
+    assert young.exists()  # may belong to a write in progress: kept
+    assert other.exists()  # another file's: not ours to touch
