@@ -12,6 +12,7 @@ import argparse
 import ipaddress
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -121,7 +122,8 @@ class Dashboard:
         camera.look_at = (1.3, 1.1, 0.2)
         camera.up = (0.0, 0.0, 1.0)
         self.frames = 0
-        self.frame_times: list[float] = []
+        self._stop_frames = threading.Event()
+        self._frame_thread: threading.Thread | None = None
 
     @property
     def port(self) -> int:
@@ -138,12 +140,13 @@ class Dashboard:
         self.scene.draw(snap)
         self.frames += 1
 
-    def run_frames(self, max_seconds: float | None) -> None:
-        """Draw at ``FRAME_RATE`` until ``max_seconds`` or Ctrl-C."""
+    def run_frames(self, max_seconds: float | None = None) -> None:
+        """Draw at ``FRAME_RATE`` until ``max_seconds``, :meth:`stop` or Ctrl-C."""
         start = time.monotonic()
         next_frame = start
         period = 1.0 / FRAME_RATE
-        while max_seconds is None or time.monotonic() - start < max_seconds:
+        while not self._stop_frames.is_set() and (
+                max_seconds is None or time.monotonic() - start < max_seconds):
             self.frame()
             next_frame += period
             delay = next_frame - time.monotonic()
@@ -152,7 +155,17 @@ class Dashboard:
             elif delay < -period:
                 next_frame = time.monotonic()  # more than a frame late: do not catch up
 
+    def start_frame_thread(self) -> None:
+        """Run :meth:`run_frames` in a background thread (tests, screenshots) until
+        :meth:`stop`."""
+        self._frame_thread = threading.Thread(target=self.run_frames, daemon=True,
+                                              name="dashboard-frames")
+        self._frame_thread.start()
+
     def stop(self) -> None:
+        self._stop_frames.set()
+        if self._frame_thread is not None:
+            self._frame_thread.join(5)
         self.session.stop()
         self.server.stop()
 

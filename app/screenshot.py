@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -63,15 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             camera.position = (bx + 0.85, by - 1.5, 1.45)
         if args.see_through:
             dash.panel.see_through.value = True
-        stop = threading.Event()
-
-        def frames() -> None:
-            while not stop.is_set():
-                dash.frame()
-                time.sleep(1 / 30)
-
-        thread = threading.Thread(target=frames, daemon=True)
-        thread.start()
+        dash.start_frame_thread()
         try:
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
@@ -90,8 +81,6 @@ def main(argv: list[str] | None = None) -> int:
                 png = page.screenshot()
                 browser.close()
         finally:
-            stop.set()
-            thread.join(5)
             dash.stop()
     atomic_write_bytes(Path(args.out), png)
     print(f"wrote {args.out} (t = {session.snapshot().time:.1f} s)")

@@ -7,7 +7,6 @@ runs in this process on a free loopback port; one browser serves every test of t
 
 from __future__ import annotations
 
-import threading
 import time
 from pathlib import Path
 
@@ -31,23 +30,14 @@ class _Running:
         config = default_config() if path is None else dataclasses.replace(default_config(),
                                                                             path=path)
         self.dash = Dashboard("127.0.0.1", 0, presets, config, "default", playing=False)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._frames, daemon=True)
         self.dash.start()
-        self._thread.start()
-
-    def _frames(self) -> None:
-        while not self._stop.is_set():
-            self.dash.frame()
-            time.sleep(1 / 30)
+        self.dash.start_frame_thread()
 
     @property
     def url(self) -> str:
         return f"http://127.0.0.1:{self.dash.port}/"
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
         self.dash.stop()
 
 

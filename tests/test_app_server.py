@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -22,19 +21,9 @@ ROOT = Path(__file__).resolve().parent.parent
 def dashboard(tmp_path: Path):
     dash = Dashboard("127.0.0.1", 0, tmp_path / "presets", default_config(), "default",
                      playing=False)
-    stop = threading.Event()
-
-    def frames() -> None:
-        while not stop.is_set():
-            dash.frame()
-            time.sleep(1 / 30)
-
-    thread = threading.Thread(target=frames, daemon=True)
     dash.start()
-    thread.start()
+    dash.start_frame_thread()
     yield dash
-    stop.set()
-    thread.join(5)
     dash.stop()
 
 
