@@ -137,7 +137,6 @@ class Controller:
         self._prediction_inputs: tuple | None = None
         self._last_finite: RobotState | None = None
         self._reference_yaw: float | None = None
-        self.failures = 0
 
     def retuned(self, config: Config) -> Controller:
         """A new controller for ``config``, equal to ``Controller(config, self.shortcut)``.
@@ -240,8 +239,6 @@ class Controller:
         command = Command(duration=T, base_start=state.base, body_start=state.body,
                           base_jerk=base_jerk, body_jerk=body_jerk, yaw_rate=state.yaw_rate,
                           yaw_acceleration=float(yaw_acc[0]))
-        if status != "solved":
-            self.failures += 1
         # Open loop feeds back its own prediction of the next state. Closed loop only needs
         # it if a retuned open-loop controller takes the run over (continue_from): there it
         # is kept as its inputs (copied) and integrated when first read (_predicted),

@@ -8,7 +8,6 @@ key (or the file, for whole-file problems). No other exception escapes; nothing 
 from __future__ import annotations
 
 import dataclasses
-import math
 import random
 import time
 from typing import Literal, get_args, get_origin, get_type_hints
@@ -174,5 +173,6 @@ def test_generated_set_values_are_accepted_or_refused_by_key(pairs) -> None:
 
 def test_horizon_at_the_cap_runs() -> None:
     config = pm.with_overrides(pm.Config(), ["controller.horizon=200"])
+    problem = pm.Controller(config).problem
+    assert (problem.size, problem.rows) == (800, 2000)  # 4N variables, 10N rows
     run_briefly(config)
-    assert not math.isnan(config.controller.period)
