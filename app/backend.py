@@ -74,16 +74,31 @@ RTF_SAMPLES = 50
 #: Latencies kept for the change-to-controller measurement.
 LATENCY_SAMPLES = 200
 #: The dashboard's own default path: a closed 2.5 m x 2 m rectangle with sharp corners.
-DASHBOARD_PATH = PathConfig(waypoints=((0.0, 0.0), (2.5, 0.0), (2.5, 2.0), (0.0, 2.0)),
-                            speed=0.5, closed=True)
+DASHBOARD_PATH = PathConfig(
+    waypoints=((0.0, 0.0), (2.5, 0.0), (2.5, 2.0), (0.0, 2.0)), speed=0.5, closed=True
+)
 #: Name of that path in the scenario dropdown.
 LOOP_SCENARIO = "loop"
 #: Sim speeds accepted (times real time).
 SIM_SPEED_RANGE = (0.05, 8.0)
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
-_PLOT_COLUMNS = ("t", "ref_x", "ref_y", "base_x", "base_y", "base_vx", "base_vy", "base_ax",
-                 "base_ay", "body_x", "body_y", "cop_x", "cop_y", "solve_us")
+_PLOT_COLUMNS = (
+    "t",
+    "ref_x",
+    "ref_y",
+    "base_x",
+    "base_y",
+    "base_vx",
+    "base_vy",
+    "base_ax",
+    "base_ay",
+    "body_x",
+    "body_y",
+    "cop_x",
+    "cop_y",
+    "solve_us",
+)
 _PLOT_INDEX = tuple(_COL[name] for name in _PLOT_COLUMNS)
 
 
@@ -92,8 +107,9 @@ def dynamic_available() -> bool:
     return importlib.util.find_spec("pepper_mpc.sim.dynamic") is not None
 
 
-def ground_point(ray_origin: tuple[float, float, float],
-                 ray_direction: tuple[float, float, float]) -> np.ndarray | None:
+def ground_point(
+    ray_origin: tuple[float, float, float], ray_direction: tuple[float, float, float]
+) -> np.ndarray | None:
     """Where a click's ray meets the ground z = 0, as (2,) m, or None if it misses."""
     oz, dz = float(ray_origin[2]), float(ray_direction[2])
     if dz >= -1e-9:
@@ -104,6 +120,7 @@ def ground_point(ray_origin: tuple[float, float, float],
 
 
 # ----------------------------------------------------------------------------- snapshot
+
 
 @dataclass(frozen=True)
 class Pose:
@@ -118,11 +135,16 @@ class Pose:
 
     def lerp(self, other: Pose, a: float) -> Pose:
         """The pose a fraction ``a`` of the way to ``other`` (the edge is ``other``'s)."""
-        return Pose(self.base + a * (other.base - self.base),
-                    self.body + a * (other.body - self.body),
-                    self.yaw + a * (other.yaw - self.yaw), self.cop + a * (other.cop - self.cop),
-                    self.tilt + a * (other.tilt - self.tilt) if self.tilt_edge == other.tilt_edge
-                    else other.tilt, other.tilt_edge)
+        return Pose(
+            self.base + a * (other.base - self.base),
+            self.body + a * (other.body - self.body),
+            self.yaw + a * (other.yaw - self.yaw),
+            self.cop + a * (other.cop - self.cop),
+            self.tilt + a * (other.tilt - self.tilt)
+            if self.tilt_edge == other.tilt_edge
+            else other.tilt,
+            other.tilt_edge,
+        )
 
 
 @dataclass(frozen=True)
@@ -213,11 +235,19 @@ class Snapshot:
 
 # ----------------------------------------------------------------------------- lane
 
+
 class Lane:
     """One controller and one simulator following the shared path (loop thread only)."""
 
-    def __init__(self, label: str, config: Config, path: Path, preset: str,
-                 state: RobotState | None = None, s: float = 0.0) -> None:
+    def __init__(
+        self,
+        label: str,
+        config: Config,
+        path: Path,
+        preset: str,
+        state: RobotState | None = None,
+        s: float = 0.0,
+    ) -> None:
         self.label = label
         self.preset = preset
         self.config = config
@@ -274,8 +304,14 @@ class Lane:
         if config.sim != old.sim or config.robot != old.robot:
             truth = self.simulator.truth()
             simulator = make_simulator(config)
-            simulator.reset(RobotState(base=np.array(truth.base), body=np.array(truth.body),
-                                       yaw=truth.yaw, yaw_rate=truth.yaw_rate))
+            simulator.reset(
+                RobotState(
+                    base=np.array(truth.base),
+                    body=np.array(truth.body),
+                    yaw=truth.yaw,
+                    yaw_rate=truth.yaw_rate,
+                )
+            )
             self.simulator = simulator
         self.controller = controller
         self.config = config
@@ -330,13 +366,29 @@ class Lane:
         T = cfg.controller.period
         state = measured if measured.is_finite() else RobotState.at_rest(np.zeros(2))
         n = self.controller.problem.size
-        command = Command(duration=T, base_start=state.base, body_start=state.body,
-                          base_jerk=np.zeros(2), body_jerk=np.zeros(2), yaw_rate=state.yaw_rate)
+        command = Command(
+            duration=T,
+            base_start=state.base,
+            body_start=state.body,
+            base_jerk=np.zeros(2),
+            body_jerk=np.zeros(2),
+            yaw_rate=state.yaw_rate,
+        )
         p = self.controller.problem
         x = np.zeros(n)
         theta = p.theta(state.base, state.body, self.ref.positions, self.ref.velocities)
-        return Plan("hold", why, 0, 0.0, command, state, x, theta,
-                    np.full(cfg.controller.horizon, state.yaw), p)
+        return Plan(
+            "hold",
+            why,
+            0,
+            0.0,
+            command,
+            state,
+            x,
+            theta,
+            np.full(cfg.controller.horizon, state.yaw),
+            p,
+        )
 
     def advance(self, path: Path) -> None:
         """Run the planned period on the plant, move the reference, plan the next period."""
@@ -355,15 +407,22 @@ class Lane:
         return self.config.robot.support_radius
 
     def push(self, duration: float, force: tuple[float, float]) -> None:
-        self.simulator.add_push(Push(start=self.simulator.truth().time, duration=duration,
-                                     force=force))
+        self.simulator.add_push(
+            Push(start=self.simulator.truth().time, duration=duration, force=force)
+        )
 
     # ----------------------------------------------------------------- views
 
     def pose(self) -> Pose:
         t = self.truth
-        return Pose(np.array(t.base[0]), np.array(t.body[0]), float(t.yaw), np.array(t.cop),
-                    float(t.tilt), int(t.tilt_edge))
+        return Pose(
+            np.array(t.base[0]),
+            np.array(t.body[0]),
+            float(t.yaw),
+            np.array(t.cop),
+            float(t.tilt),
+            int(t.tilt_edge),
+        )
 
     def plot_series(self) -> dict[str, np.ndarray]:
         """Rolling-window arrays (rows,): time, base vs reference, CoP - b, c - b, v, a, QP.
@@ -378,13 +437,20 @@ class Lane:
         table = np.array([[r[i] for i in _PLOT_INDEX] for r in tail], dtype=float)
         col = {name: table[:, k] for k, name in enumerate(_PLOT_COLUMNS)}
         return {
-            "t": col["t"], "base_x": col["base_x"], "base_y": col["base_y"],
-            "ref_x": col["ref_x"], "ref_y": col["ref_y"],
-            "cop_rel_x": col["cop_x"] - col["base_x"], "cop_rel_y": col["cop_y"] - col["base_y"],
+            "t": col["t"],
+            "base_x": col["base_x"],
+            "base_y": col["base_y"],
+            "ref_x": col["ref_x"],
+            "ref_y": col["ref_y"],
+            "cop_rel_x": col["cop_x"] - col["base_x"],
+            "cop_rel_y": col["cop_y"] - col["base_y"],
             "body_rel_x": col["body_x"] - col["base_x"],
             "body_rel_y": col["body_y"] - col["base_y"],
-            "vx": col["base_vx"], "vy": col["base_vy"], "ax": col["base_ax"],
-            "ay": col["base_ay"], "solve_ms": col["solve_us"] / 1000.0,
+            "vx": col["base_vx"],
+            "vy": col["base_vy"],
+            "ax": col["base_ax"],
+            "ay": col["base_ay"],
+            "solve_ms": col["solve_us"] / 1000.0,
             "error": np.hypot(col["base_x"] - col["ref_x"], col["base_y"] - col["ref_y"]),
         }
 
@@ -397,7 +463,7 @@ class Lane:
         return {
             "time": self.t,
             "tracking_error": err,
-            "tracking_rms_window": float(np.sqrt(np.mean(window_err ** 2))),
+            "tracking_rms_window": float(np.sqrt(np.mean(window_err**2))),
             "cop_ratio": shapes["cop_ratio"],
             "max_cop_ratio": self.max_cop_ratio,
             "margin_d": shapes["margin_d"],
@@ -426,12 +492,15 @@ class Lane:
         b = pose.base
         h_yaw = pose.yaw if cfg.controller.yaw == "follow_path" else 0.0
         return {
-            "pose": pose, "robot": self.robot_pose(pose),
+            "pose": pose,
+            "robot": self.robot_pose(pose),
             "yaw_wxyz": quat_about(np.array([0.0, 0.0, 1.0]), pose.yaw),
-            "triangle": triangle_vertices(b, pose.yaw, r), "circle": circle_points(b, r),
+            "triangle": triangle_vertices(b, pose.yaw, r),
+            "circle": circle_points(b, r),
             "octagon": b + octagon_vertices(r),
-            "rectangle": rectangle_vertices(b, h_yaw, cfg.robot.body_reach_x,
-                                            cfg.robot.body_reach_y),
+            "rectangle": rectangle_vertices(
+                b, h_yaw, cfg.robot.body_reach_x, cfg.robot.body_reach_y
+            ),
             "cop_ratio": float(octagon_ratio(pose.cop - b, r)),
             "margin_d": float(support_margin(pose.cop, b, pose.yaw, r)),
         }
@@ -444,9 +513,12 @@ class Lane:
             r = robot.support_radius
             self._local = {
                 "triangle": triangle_vertices(origin, 0.0, r),
-                "circle": circle_points(origin, r), "octagon": octagon_vertices(r),
-                "rectangle": rectangle_vertices(origin, 0.0, robot.body_reach_x,
-                                                robot.body_reach_y)}
+                "circle": circle_points(origin, r),
+                "octagon": octagon_vertices(r),
+                "rectangle": rectangle_vertices(
+                    origin, 0.0, robot.body_reach_x, robot.body_reach_y
+                ),
+            }
             self._local_for = robot
         return self._local
 
@@ -459,32 +531,47 @@ class Lane:
         plots = self.plot_series()
         shapes = self.shapes(self.pose())
         return LaneView(
-            label=self.label, preset=self.preset, base_height=cfg.robot.base_height,
-            body_height=cfg.robot.body_height, support_radius=cfg.robot.support_radius,
-            fallen=bool(t.fallen), push_force=np.array(t.push_force),
+            label=self.label,
+            preset=self.preset,
+            base_height=cfg.robot.base_height,
+            body_height=cfg.robot.body_height,
+            support_radius=cfg.robot.support_radius,
+            fallen=bool(t.fallen),
+            push_force=np.array(t.push_force),
             reference=np.array(self.ref.position),
             reference_horizon=np.array(self.ref.positions),
-            horizon_base=np.asarray(horizon["base"]), horizon_body=np.asarray(horizon["body"]),
+            horizon_base=np.asarray(horizon["base"]),
+            horizon_body=np.asarray(horizon["body"]),
             horizon_cop=np.asarray(horizon["cop"]),
             trail_base=np.array(self.trail_base).reshape(-1, 2),
             trail_cop=np.array(self.trail_cop).reshape(-1, 2),
-            plots=plots, numbers=self.numbers(plots, shapes), local_shapes=self.local_shapes(),
-            rectangle_turns=cfg.controller.yaw == "follow_path", **shapes,
+            plots=plots,
+            numbers=self.numbers(plots, shapes),
+            local_shapes=self.local_shapes(),
+            rectangle_turns=cfg.controller.yaw == "follow_path",
+            **shapes,
         )
 
     def robot_pose(self, pose: Pose) -> RobotPose:
         robot = self.config.robot
-        return robot_pose(pose.base, pose.yaw, pose.body, robot.body_height,
-                          robot.support_radius, pose.tilt, pose.tilt_edge)
+        return robot_pose(
+            pose.base,
+            pose.yaw,
+            pose.body,
+            robot.body_height,
+            robot.support_radius,
+            pose.tilt,
+            pose.tilt_edge,
+        )
 
     def csv(self) -> str:
         rows = list(self.rows)
-        columns = {name: np.array([r[i] for r in rows], dtype=object)
-                   for name, i in _COL.items()}
+        columns = {name: np.array([r[i] for r in rows], dtype=object) for name, i in _COL.items()}
         return csv_text(columns)
 
 
 # ----------------------------------------------------------------------------- session
+
 
 @dataclass
 class _Pending:
@@ -546,12 +633,18 @@ class Session:
     def _check(config: Config) -> None:
         """Refuse what the library accepts but this machine cannot run."""
         if config.controller.solver not in available_backends():
-            raise ConfigError(f"QP solver {config.controller.solver!r} is not installed "
-                              f"(available: {', '.join(available_backends())})",
-                              "controller.solver", "dashboard")
+            raise ConfigError(
+                f"QP solver {config.controller.solver!r} is not installed "
+                f"(available: {', '.join(available_backends())})",
+                "controller.solver",
+                "dashboard",
+            )
         if config.sim.kind == "dynamic" and not dynamic_available():
-            raise ConfigError("the dynamic simulator is not available in this installation",
-                              "sim.kind", "dashboard")
+            raise ConfigError(
+                "the dynamic simulator is not available in this installation",
+                "sim.kind",
+                "dashboard",
+            )
 
     # ----------------------------------------------------------------- changes (any thread)
 
@@ -613,50 +706,79 @@ class Session:
         self._wake.set()
         return new
 
-    def set_path(self, waypoints: list | np.ndarray, closed: bool | None = None,
-                 speed: float | None = None) -> PathConfig:
+    def set_path(
+        self, waypoints: list | np.ndarray, closed: bool | None = None, speed: float | None = None
+    ) -> PathConfig:
         """A whole new path (validated by ``config.parse_path``)."""
         pts = [[float(x), float(y)] for x, y in np.asarray(waypoints, dtype=float).reshape(-1, 2)]
-        return self._path_change(lambda p: {
-            "waypoints": pts, "speed": p.speed if speed is None else speed,
-            "closed": p.closed if closed is None else closed})
+        return self._path_change(
+            lambda p: {
+                "waypoints": pts,
+                "speed": p.speed if speed is None else speed,
+                "closed": p.closed if closed is None else closed,
+            }
+        )
 
     def set_speed(self, speed: float) -> PathConfig:
         """Reference speed (m/s); the reference keeps its arc length, so it does not jump."""
-        return self._path_change(lambda p: {"waypoints": [list(w) for w in p.waypoints],
-                                            "speed": speed, "closed": p.closed})
+        return self._path_change(
+            lambda p: {
+                "waypoints": [list(w) for w in p.waypoints],
+                "speed": speed,
+                "closed": p.closed,
+            }
+        )
 
     def add_waypoint(self, xy: np.ndarray | tuple[float, float]) -> PathConfig:
         point = [float(xy[0]), float(xy[1])]
-        return self._path_change(lambda p: {"waypoints": [list(w) for w in p.waypoints]
-                                            + [point], "speed": p.speed, "closed": p.closed})
+        return self._path_change(
+            lambda p: {
+                "waypoints": [list(w) for w in p.waypoints] + [point],
+                "speed": p.speed,
+                "closed": p.closed,
+            }
+        )
 
     def undo_waypoint(self) -> PathConfig:
         """Drop the last waypoint (the first one always stays)."""
-        return self._path_change(lambda p: {
-            "waypoints": [list(w) for w in p.waypoints[:-1]] or [list(p.waypoints[0])],
-            "speed": p.speed, "closed": p.closed and len(p.waypoints) > 3})
+        return self._path_change(
+            lambda p: {
+                "waypoints": [list(w) for w in p.waypoints[:-1]] or [list(p.waypoints[0])],
+                "speed": p.speed,
+                "closed": p.closed and len(p.waypoints) > 3,
+            }
+        )
 
     def move_waypoint(self, index: int, xy: np.ndarray | tuple[float, float]) -> PathConfig:
         def make(p: PathConfig) -> dict[str, Any]:
             if not 0 <= index < len(p.waypoints):
-                raise ConfigError(f"no waypoint {index} (the path has {len(p.waypoints)})",
-                                  "waypoints", "dashboard")
+                raise ConfigError(
+                    f"no waypoint {index} (the path has {len(p.waypoints)})",
+                    "waypoints",
+                    "dashboard",
+                )
             pts = [list(w) for w in p.waypoints]
             pts[index] = [float(xy[0]), float(xy[1])]
             return {"waypoints": pts, "speed": p.speed, "closed": p.closed}
+
         return self._path_change(make)
 
     def close_path(self, closed: bool = True) -> PathConfig:
-        return self._path_change(lambda p: {"waypoints": [list(w) for w in p.waypoints],
-                                            "speed": p.speed, "closed": bool(closed)})
+        return self._path_change(
+            lambda p: {
+                "waypoints": [list(w) for w in p.waypoints],
+                "speed": p.speed,
+                "closed": bool(closed),
+            }
+        )
 
     def clear_path(self) -> PathConfig:
         """Start a new path at the main robot's reference point (draw from there)."""
         snap = self.snapshot()
         start = [float(v) for v in snap.main.reference]
-        return self._path_change(lambda p: {"waypoints": [start], "speed": p.speed,
-                                            "closed": False})
+        return self._path_change(
+            lambda p: {"waypoints": [start], "speed": p.speed, "closed": False}
+        )
 
     def _command(self, *command: Any) -> None:
         with self._lock:
@@ -691,8 +813,11 @@ class Session:
     def set_sim_speed(self, factor: float) -> None:
         """Simulated seconds per wall second."""
         if not (math.isfinite(factor) and SIM_SPEED_RANGE[0] <= factor <= SIM_SPEED_RANGE[1]):
-            raise ConfigError(f"must be in [{SIM_SPEED_RANGE[0]}, {SIM_SPEED_RANGE[1]}], got "
-                              f"{factor}", "sim speed", "dashboard")
+            raise ConfigError(
+                f"must be in [{SIM_SPEED_RANGE[0]}, {SIM_SPEED_RANGE[1]}], got {factor}",
+                "sim speed",
+                "dashboard",
+            )
         with self._lock:
             self._sim_speed = float(factor)
         self._wake.set()
@@ -711,8 +836,9 @@ class Session:
         """Follow a named scenario's path from its start (its pushes too, on the dynamic plant);
         :data:`LOOP_SCENARIO` is the dashboard's own closed loop."""
         if name not in scenario_names():
-            raise ConfigError(f"unknown scenario (known: {', '.join(scenario_names())})",
-                              "--scenario")
+            raise ConfigError(
+                f"unknown scenario (known: {', '.join(scenario_names())})", "--scenario"
+            )
         if name == LOOP_SCENARIO:
             path, pushes = DASHBOARD_PATH, ()
         else:
@@ -780,8 +906,11 @@ class Session:
         """The current path in the ``pepper-mpc run --path FILE`` format."""
         path = self.desired_config().path
         assert path is not None
-        data = {"waypoints": [[float(x), float(y)] for x, y in path.waypoints],
-                "speed": float(path.speed), "closed": bool(path.closed)}
+        data = {
+            "waypoints": [[float(x), float(y)] for x, y in path.waypoints],
+            "speed": float(path.speed),
+            "closed": bool(path.closed),
+        }
         header = "# pepper-mpc path, exported by the dashboard: pepper-mpc run --path FILE\n"
         return header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
@@ -858,8 +987,11 @@ class Session:
         with self._lock:
             p = self._pending
             version, config = p.version, p.config
-            ghost_version, ghost_config, ghost_preset = (p.ghost_version, p.ghost_config,
-                                                         p.ghost_preset)
+            ghost_version, ghost_config, ghost_preset = (
+                p.ghost_version,
+                p.ghost_config,
+                p.ghost_preset,
+            )
             commands = list(p.commands)
             p.commands.clear()
             changed_at = p.changed_at
@@ -877,8 +1009,7 @@ class Session:
                 ghost = self.ghost
                 if ghost is not None and ghost_config is not None:
                     if _without_path(ghost_config) != _without_path(ghost.config):
-                        self._guard(lambda: ghost.reconfigure(ghost_config, self.path),
-                                    "compare")
+                        self._guard(lambda: ghost.reconfigure(ghost_config, self.path), "compare")
                     ghost.preset = ghost_preset
             self._applied_ghost_version = ghost_version
             self.latencies.append(time.perf_counter() - changed_at)
@@ -926,12 +1057,15 @@ class Session:
                 self._discontinuity = True
                 if command[1] and ghost_config is not None:
                     truth = self.main.simulator.truth()
-                    start = RobotState(base=np.array(truth.base), body=np.array(truth.body),
-                                       yaw=truth.yaw, yaw_rate=truth.yaw_rate)
+                    start = RobotState(
+                        base=np.array(truth.base),
+                        body=np.array(truth.body),
+                        yaw=truth.yaw,
+                        yaw_rate=truth.yaw_rate,
+                    )
                     config = dataclasses.replace(ghost_config, path=self.config.path)
                     try:
-                        ghost = Lane("ghost", config, self.path, ghost_preset, start,
-                                     self.main.s)
+                        ghost = Lane("ghost", config, self.path, ghost_preset, start, self.main.s)
                         ghost.fork_from(self.main)
                         self.ghost = ghost
                     except Exception as exc:  # noqa: BLE001 - shown in the page
@@ -965,18 +1099,23 @@ class Session:
         with self._lanes_lock:
             main = self.main.view()
             ghost = self.ghost.view() if self.ghost is not None else None
-        numbers = dict(main.numbers, rtf=self.real_time_factor(),
-                       missed_deadlines=self.missed_deadlines)
+        numbers = dict(
+            main.numbers, rtf=self.real_time_factor(), missed_deadlines=self.missed_deadlines
+        )
         main = dataclasses.replace(main, numbers=numbers)
         path = self.path
-        line = path.waypoints if not path.closed or len(path.waypoints) < 2 else np.vstack(
-            [path.waypoints, path.waypoints[:1]])
+        line = (
+            path.waypoints
+            if not path.closed or len(path.waypoints) < 2
+            else np.vstack([path.waypoints, path.waypoints[:1]])
+        )
         ghost_plots: dict[str, np.ndarray] = {}
         if ghost is not None and len(ghost.plots.get("t", ())) >= 2 and main.plots:
             # The ghost's series sampled at the main lane's times (equal when T is equal).
             t, gt = main.plots["t"], ghost.plots["t"]
-            ghost_plots = {k: np.interp(t, gt, v, left=np.nan) for k, v in ghost.plots.items()
-                           if k != "t"}
+            ghost_plots = {
+                k: np.interp(t, gt, v, left=np.nan) for k, v in ghost.plots.items() if k != "t"
+            }
         published = time.monotonic()
         prev_main = prev_ghost = None
         if prev is not None and not self._discontinuity:
@@ -989,12 +1128,23 @@ class Session:
         with self._lock:
             self._seq += 1
             snap = Snapshot(
-                seq=self._seq, config_version=self._applied_version, time=self.main.t,
-                playing=self._playing, sim_speed=self._sim_speed, config=self.config,
-                path_waypoints=np.array(path.waypoints), path_closed=path.closed,
-                path_line=np.array(line), main=main, ghost=ghost, message=self._message,
-                published=published, interval=self._interval, prev_main=prev_main,
-                prev_ghost=prev_ghost if ghost is not None else None, ghost_plots=ghost_plots,
+                seq=self._seq,
+                config_version=self._applied_version,
+                time=self.main.t,
+                playing=self._playing,
+                sim_speed=self._sim_speed,
+                config=self.config,
+                path_waypoints=np.array(path.waypoints),
+                path_closed=path.closed,
+                path_line=np.array(line),
+                main=main,
+                ghost=ghost,
+                message=self._message,
+                published=published,
+                interval=self._interval,
+                prev_main=prev_main,
+                prev_ghost=prev_ghost if ghost is not None else None,
+                ghost_plots=ghost_plots,
             )
             self._snapshot = snap
         for listener in self._listeners:

@@ -24,22 +24,50 @@ FRAME_RATE = 30.0
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The dashboard's options (called by ``pepper_mpc.cli``)."""
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="address to listen on (default 127.0.0.1, this machine only)")
-    parser.add_argument("--port", type=int, default=8080,
-                        help="port (default 8080; the next free one if busy; 0: any free)")
-    parser.add_argument("--presets-dir", default=str(DEFAULT_PRESETS_DIR), metavar="DIR",
-                        help=f"folder of your presets (default {DEFAULT_PRESETS_DIR})")
-    parser.add_argument("--preset", default="default", metavar="NAME_OR_PATH",
-                        help="initial preset: shipped name, user preset name, or a file")
-    parser.add_argument("--scenario", default=None, metavar="NAME",
-                        help="initial path: 'loop' or a named scenario (default: the preset's "
-                        "path, else 'loop')")
+    parser.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (default 127.0.0.1, this machine only)",
+    )
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=8080,
+        help="port (default 8080; the next free one if busy; 0: any free)",
+    )
+    parser.add_argument(
+        "--presets-dir",
+        default=str(DEFAULT_PRESETS_DIR),
+        metavar="DIR",
+        help=f"folder of your presets (default {DEFAULT_PRESETS_DIR})",
+    )
+    parser.add_argument(
+        "--preset",
+        default="default",
+        metavar="NAME_OR_PATH",
+        help="initial preset: shipped name, user preset name, or a file",
+    )
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME",
+        help="initial path: 'loop' or a named scenario (default: the preset's path, else 'loop')",
+    )
     parser.add_argument("--paused", action="store_true", help="start paused")
-    parser.add_argument("--sim-speed", type=_sim_speed, default=1.0, metavar="X",
-                        help="simulated seconds per wall second (default 1)")
-    parser.add_argument("--max-seconds", type=_seconds, default=None, metavar="S",
-                        help="stop by itself after S wall seconds (tests, demos)")
+    parser.add_argument(
+        "--sim-speed",
+        type=_sim_speed,
+        default=1.0,
+        metavar="X",
+        help="simulated seconds per wall second (default 1)",
+    )
+    parser.add_argument(
+        "--max-seconds",
+        type=_seconds,
+        default=None,
+        metavar="S",
+        help="stop by itself after S wall seconds (tests, demos)",
+    )
 
 
 def _seconds(text: str) -> float:
@@ -99,8 +127,16 @@ class Dashboard:
         playing: start playing.
     """
 
-    def __init__(self, host: str, port: int, presets_dir: str | Path, config, preset: str,
-                 playing: bool = True, scenario: str | None = None) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        presets_dir: str | Path,
+        config,
+        preset: str,
+        playing: bool = True,
+        scenario: str | None = None,
+    ) -> None:
         import viser
 
         from .backend import Session
@@ -115,8 +151,9 @@ class Dashboard:
             self.session.apply_pending()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.scene = Scene(self.server)
-        self.panel = Panel(self.server, self.session, self.store,
-                           see_through=self.scene.robot.see_through)
+        self.panel = Panel(
+            self.server, self.session, self.store, see_through=self.scene.robot.see_through
+        )
         camera = self.server.initial_camera
         camera.position = (-1.3, -2.6, 2.6)
         camera.look_at = (1.3, 1.1, 0.2)
@@ -146,7 +183,8 @@ class Dashboard:
         next_frame = start
         period = 1.0 / FRAME_RATE
         while not self._stop_frames.is_set() and (
-                max_seconds is None or time.monotonic() - start < max_seconds):
+            max_seconds is None or time.monotonic() - start < max_seconds
+        ):
             self.frame()
             next_frame += period
             delay = next_frame - time.monotonic()
@@ -158,8 +196,9 @@ class Dashboard:
     def start_frame_thread(self) -> None:
         """Run :meth:`run_frames` in a background thread (tests, screenshots) until
         :meth:`stop`."""
-        self._frame_thread = threading.Thread(target=self.run_frames, daemon=True,
-                                              name="dashboard-frames")
+        self._frame_thread = threading.Thread(
+            target=self.run_frames, daemon=True, name="dashboard-frames"
+        )
         self._frame_thread.start()
 
     def stop(self) -> None:
@@ -177,19 +216,32 @@ def run(args: argparse.Namespace) -> int:
     store = PresetStore(args.presets_dir)
     config, preset = _initial_config(args, store)
     if not is_loopback(args.host):
-        print(f"pepper-mpc dashboard: warning: listening on {args.host}, reachable from other "
-              "machines; the page has no password and can write presets", file=sys.stderr)
+        print(
+            f"pepper-mpc dashboard: warning: listening on {args.host}, reachable from other "
+            "machines; the page has no password and can write presets",
+            file=sys.stderr,
+        )
     if not 0 <= args.port <= 65535:
-        print(f"pepper-mpc: error: --port must be in 0..65535, got {args.port}",
-              file=sys.stderr)
+        print(f"pepper-mpc: error: --port must be in 0..65535, got {args.port}", file=sys.stderr)
         return 2
-    dash = Dashboard(args.host, args.port, args.presets_dir, config, preset,
-                     playing=not args.paused, scenario=args.scenario)
+    dash = Dashboard(
+        args.host,
+        args.port,
+        args.presets_dir,
+        config,
+        preset,
+        playing=not args.paused,
+        scenario=args.scenario,
+    )
     dash.session.set_sim_speed(args.sim_speed)
     host = args.host if ":" not in args.host else f"[{args.host}]"
     print(f"http://{host}:{dash.port}/", flush=True)
-    print(f"pepper-mpc dashboard: preset {preset!r}, user presets in {store.user_dir}; "
-          "Ctrl-C to stop", file=sys.stderr, flush=True)
+    print(
+        f"pepper-mpc dashboard: preset {preset!r}, user presets in {store.user_dir}; "
+        "Ctrl-C to stop",
+        file=sys.stderr,
+        flush=True,
+    )
     dash.start()
     try:
         dash.run_frames(args.max_seconds)

@@ -84,50 +84,160 @@ class Field:
 
 
 def _log_marks(lo: int, hi: int, every: int) -> tuple:
-    return tuple((e, f"1e{e}" if e not in (0, 1) else ("1" if e == 0 else "10"))
-                 for e in range(lo, hi + 1, every))
+    return tuple(
+        (e, f"1e{e}" if e not in (0, 1) else ("1" if e == 0 else "10"))
+        for e in range(lo, hi + 1, every)
+    )
 
 
 WEIGHTS = [
-    Field("weights", "alpha1", "alpha_1 (log10)", "log", -3, 4, 0.1,
-          hint="O1 base velocity tracking (eq 13); the slider is log10 of the weight"),
-    Field("weights", "alpha2", "alpha_2 (log10)", "log", -3, 4, 0.1,
-          hint="O2 base position tracking (eq 16); log10 of the weight"),
-    Field("weights", "alpha3", "alpha_3 (log10)", "log", -3, 6, 0.1,
-          hint="O3 robustness: CoP and body centring (eq 17); log10 of the weight"),
-    Field("weights", "alpha4", "alpha_4 (log10)", "log", -8, 0, 0.1,
-          hint="O4 jerk smoothness (eq 26); log10 of the weight"),
-    Field("weights", "zeta_f", "zeta_f", "slider", 0.0, 1.0, 0.05,
-          hint="share of CoP centring in O3 (0: body straight above the base)"),
+    Field(
+        "weights",
+        "alpha1",
+        "alpha_1 (log10)",
+        "log",
+        -3,
+        4,
+        0.1,
+        hint="O1 base velocity tracking (eq 13); the slider is log10 of the weight",
+    ),
+    Field(
+        "weights",
+        "alpha2",
+        "alpha_2 (log10)",
+        "log",
+        -3,
+        4,
+        0.1,
+        hint="O2 base position tracking (eq 16); log10 of the weight",
+    ),
+    Field(
+        "weights",
+        "alpha3",
+        "alpha_3 (log10)",
+        "log",
+        -3,
+        6,
+        0.1,
+        hint="O3 robustness: CoP and body centring (eq 17); log10 of the weight",
+    ),
+    Field(
+        "weights",
+        "alpha4",
+        "alpha_4 (log10)",
+        "log",
+        -8,
+        0,
+        0.1,
+        hint="O4 jerk smoothness (eq 26); log10 of the weight",
+    ),
+    Field(
+        "weights",
+        "zeta_f",
+        "zeta_f",
+        "slider",
+        0.0,
+        1.0,
+        0.05,
+        hint="share of CoP centring in O3 (0: body straight above the base)",
+    ),
 ]
 CONTROLLER = [
-    Field("controller", "horizon", "horizon N", "int", 2, 100, 1,
-          hint="samples in the horizon (the QP is rebuilt between periods)"),
-    Field("controller", "period", "period T (s)", "slider", 0.02, 0.3, 0.01,
-          hint="control period"),
-    Field("controller", "model", "model", "dropdown",
-          options={"2-mass": "two_mass", "1-mass": "one_mass"}),
-    Field("controller", "loop", "loop", "dropdown", options={"closed": "closed",
-                                                             "open": "open"}),
-    Field("sim", "kind", "simulator", "dropdown",
-          options={"kinematic": "kinematic", **({"dynamic": "dynamic"}
-                                                if dynamic_available() else {})}),
-    Field("controller", "solver", "solver", "dropdown",
-          options={name: name for name in available_backends()}),
-    Field("controller", "yaw", "yaw mode", "dropdown",
-          options={"fixed": "fixed", "follow path": "follow_path"}),
+    Field(
+        "controller",
+        "horizon",
+        "horizon N",
+        "int",
+        2,
+        100,
+        1,
+        hint="samples in the horizon (the QP is rebuilt between periods)",
+    ),
+    Field("controller", "period", "period T (s)", "slider", 0.02, 0.3, 0.01, hint="control period"),
+    Field(
+        "controller",
+        "model",
+        "model",
+        "dropdown",
+        options={"2-mass": "two_mass", "1-mass": "one_mass"},
+    ),
+    Field("controller", "loop", "loop", "dropdown", options={"closed": "closed", "open": "open"}),
+    Field(
+        "sim",
+        "kind",
+        "simulator",
+        "dropdown",
+        options={
+            "kinematic": "kinematic",
+            **({"dynamic": "dynamic"} if dynamic_available() else {}),
+        },
+    ),
+    Field(
+        "controller",
+        "solver",
+        "solver",
+        "dropdown",
+        options={name: name for name in available_backends()},
+    ),
+    Field(
+        "controller",
+        "yaw",
+        "yaw mode",
+        "dropdown",
+        options={"fixed": "fixed", "follow path": "follow_path"},
+    ),
 ]
 ADVANCED = [
-    Field("limits", "base_velocity", "v max (m/s)", "slider", 0.1, 3.0, 0.05,
-          hint="base velocity box (eq 32)"),
-    Field("limits", "base_acceleration", "a max (m/s^2)", "slider", 0.1, 5.0, 0.05,
-          hint="base acceleration box (eq 33)"),
-    Field("robot", "support_radius", "r (m)", "slider", 0.03, 0.2, 0.005,
-          hint="radius of D' (inradius of the wheel triangle D); D'' follows"),
-    Field("robot", "body_reach_x", "k_x (m)", "slider", 0.01, 0.3, 0.005,
-          hint="half size of H along x (eqs 37-40)"),
-    Field("robot", "body_reach_y", "k_y (m)", "slider", 0.01, 0.3, 0.005,
-          hint="half size of H along y"),
+    Field(
+        "limits",
+        "base_velocity",
+        "v max (m/s)",
+        "slider",
+        0.1,
+        3.0,
+        0.05,
+        hint="base velocity box (eq 32)",
+    ),
+    Field(
+        "limits",
+        "base_acceleration",
+        "a max (m/s^2)",
+        "slider",
+        0.1,
+        5.0,
+        0.05,
+        hint="base acceleration box (eq 33)",
+    ),
+    Field(
+        "robot",
+        "support_radius",
+        "r (m)",
+        "slider",
+        0.03,
+        0.2,
+        0.005,
+        hint="radius of D' (inradius of the wheel triangle D); D'' follows",
+    ),
+    Field(
+        "robot",
+        "body_reach_x",
+        "k_x (m)",
+        "slider",
+        0.01,
+        0.3,
+        0.005,
+        hint="half size of H along x (eqs 37-40)",
+    ),
+    Field(
+        "robot",
+        "body_reach_y",
+        "k_y (m)",
+        "slider",
+        0.01,
+        0.3,
+        0.005,
+        hint="half size of H along y",
+    ),
     Field("limits", "yaw_rate", "yaw rate max (rad/s)", "slider", 0.1, 6.0, 0.1),
     Field("limits", "yaw_acceleration", "yaw acc. max (rad/s^2)", "slider", 0.1, 12.0, 0.1),
     Field("robot", "base_mass", "m_b (kg)", "slider", 1.0, 60.0, 0.5),
@@ -145,8 +255,12 @@ _SYNC = threading.local()
 def _notify(event: Any, title: str, body: str, error: bool) -> None:
     client = getattr(event, "client", None)
     if client is not None:
-        client.add_notification(title, body, auto_close_seconds=6.0 if not error else 10.0,
-                                color="red" if error else "green")
+        client.add_notification(
+            title,
+            body,
+            auto_close_seconds=6.0 if not error else 10.0,
+            color="red" if error else "green",
+        )
 
 
 class _Bound:
@@ -167,15 +281,28 @@ class _Bound:
         if f.kind == "dropdown":
             handle = gui.add_dropdown(f.label, tuple(f.options), initial_value=value, hint=hint)
         elif f.kind == "int":
-            handle = gui.add_slider(f.label, int(f.lo), int(f.hi), int(f.step),
-                                    int(min(f.hi, max(f.lo, value))), hint=hint)
+            handle = gui.add_slider(
+                f.label,
+                int(f.lo),
+                int(f.hi),
+                int(f.step),
+                int(min(f.hi, max(f.lo, value))),
+                hint=hint,
+            )
         elif f.kind == "log":
-            handle = gui.add_slider(f.label, f.lo, f.hi, f.step, value, hint=hint,
-                                    marks=_log_marks(int(f.lo), int(f.hi),
-                                                     max(2, math.ceil((f.hi - f.lo) / 3))))
+            handle = gui.add_slider(
+                f.label,
+                f.lo,
+                f.hi,
+                f.step,
+                value,
+                hint=hint,
+                marks=_log_marks(int(f.lo), int(f.hi), max(2, math.ceil((f.hi - f.lo) / 3))),
+            )
         else:
-            handle = gui.add_slider(f.label, f.lo, f.hi, f.step,
-                                    float(min(f.hi, max(f.lo, value))), hint=hint)
+            handle = gui.add_slider(
+                f.label, f.lo, f.hi, f.step, float(min(f.hi, max(f.lo, value))), hint=hint
+            )
 
         @handle.on_update
         def _(event: Any, f: Field = f, handle: Any = handle) -> None:
@@ -224,14 +351,20 @@ class _Bound:
 class Panel:
     """Every widget of the page, bound to ``session``; presets from ``store``."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, store: PresetStore,
-                 see_through: Callable[[bool], None] | None = None) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        session: Session,
+        store: PresetStore,
+        see_through: Callable[[bool], None] | None = None,
+    ) -> None:
         self.server = server
         self.session = session
         self.store = store
         gui = server.gui
-        gui.configure_theme(control_width="medium", show_share_button=False,
-                            brand_color=(40, 110, 220))
+        gui.configure_theme(
+            control_width="medium", show_share_button=False, brand_color=(40, 110, 220)
+        )
         gui.add_markdown("**Pepper MPC** · Lafaye, Gouaillier, Wieber (Humanoids 2014)")
         self.status = gui.add_markdown("starting...")
         self._last_status = ""
@@ -249,21 +382,35 @@ class Panel:
             self.play.on_click(self._toggle_play)
             row = gui.add_button_group("Period", ("Step", "Reset"))
             row.on_click(self._run_button)
-            self.sim_speed = gui.add_slider("sim speed (log2)", -3.0, 2.0, 0.25, 0.0,
-                                            marks=((-3, "1/8x"), (-2, "1/4x"), (-1, "1/2x"),
-                                                   (0, "1x"), (1, "2x"), (2, "4x")),
-                                            hint="simulated seconds per wall second, log2")
+            self.sim_speed = gui.add_slider(
+                "sim speed (log2)",
+                -3.0,
+                2.0,
+                0.25,
+                0.0,
+                marks=((-3, "1/8x"), (-2, "1/4x"), (-1, "1/2x"), (0, "1x"), (1, "2x"), (2, "4x")),
+                hint="simulated seconds per wall second, log2",
+            )
             self.sim_speed.on_update(self._speed_changed)
-            self.speed = gui.add_slider("reference speed (m/s)", 0.0, 1.4, 0.05,
-                                        self._path_speed(), hint="speed of the reference point")
+            self.speed = gui.add_slider(
+                "reference speed (m/s)",
+                0.0,
+                1.4,
+                0.05,
+                self._path_speed(),
+                hint="speed of the reference point",
+            )
             self.speed.on_update(self._ref_speed_changed)
-            self.scenario = gui.add_dropdown("scenario", tuple(scenario_names()),
-                                             initial_value=session.scenario)
+            self.scenario = gui.add_dropdown(
+                "scenario", tuple(scenario_names()), initial_value=session.scenario
+            )
             self.scenario_go = gui.add_button("Load scenario (restarts)")
             self.scenario_go.on_click(self._load_scenario)
-            self.see_through = gui.add_checkbox("see-through robot", False,
-                                                hint="show b, c, D, D', D'' and H through the "
-                                                "robot's body")
+            self.see_through = gui.add_checkbox(
+                "see-through robot",
+                False,
+                hint="show b, c, D, D', D'' and H through the robot's body",
+            )
             if see_through is not None:
                 self.see_through.on_update(lambda _: see_through(self.see_through.value))
 
@@ -279,38 +426,47 @@ class Panel:
             gui.add_button("Push").on_click(self._push)
 
         with gui.add_folder("Presets"):
-            self.preset = gui.add_dropdown("preset", self._preset_labels(),
-                                           initial_value=self._initial_preset_label())
+            self.preset = gui.add_dropdown(
+                "preset", self._preset_labels(), initial_value=self._initial_preset_label()
+            )
             gui.add_button("Load preset").on_click(self._load_preset)
             self.preset_name = gui.add_text("preset name", initial_value="my_preset")
-            gui.add_button("Save preset", icon=viser.Icon.DEVICE_FLOPPY).on_click(
-                self._save_preset)
+            gui.add_button("Save preset", icon=viser.Icon.DEVICE_FLOPPY).on_click(self._save_preset)
             gui.add_button("Download YAML", icon=viser.Icon.DOWNLOAD).on_click(
-                self._download_preset)
-            self.upload = gui.add_upload_button("Upload YAML", icon=viser.Icon.UPLOAD,
-                                                mime_type=".yaml,.yml,text/yaml")
+                self._download_preset
+            )
+            self.upload = gui.add_upload_button(
+                "Upload YAML", icon=viser.Icon.UPLOAD, mime_type=".yaml,.yml,text/yaml"
+            )
             self.upload.on_upload(self._upload_preset)
             self.message = gui.add_markdown("")
 
         with gui.add_folder("Draw path"):
-            self.draw_mode = gui.add_checkbox("draw mode (click the ground)", False,
-                                              hint="each click on the ground adds a waypoint")
+            self.draw_mode = gui.add_checkbox(
+                "draw mode (click the ground)",
+                False,
+                hint="each click on the ground adds a waypoint",
+            )
             self.draw_mode.on_update(self._draw_mode_changed)
-            self.drag_mode = gui.add_checkbox("drag waypoints", False,
-                                              hint="a gizmo on each waypoint")
+            self.drag_mode = gui.add_checkbox(
+                "drag waypoints", False, hint="a gizmo on each waypoint"
+            )
             self.drag_mode.on_update(lambda _: self._rebuild_gizmos(force=True))
             group = gui.add_button_group("Edit", ("Undo", "Clear", "Close loop", "Open"))
             group.on_click(self._path_button)
             gui.add_button("Export path (--path YAML)").on_click(self._export_path)
             gui.add_button("Download run CSV", icon=viser.Icon.FILE_SPREADSHEET).on_click(
-                self._download_csv)
+                self._download_csv
+            )
 
         with gui.add_folder("Compare (ghost robot)"):
-            self.compare = gui.add_checkbox("compare mode", False,
-                                            hint="a second controller on the same path")
+            self.compare = gui.add_checkbox(
+                "compare mode", False, hint="a second controller on the same path"
+            )
             self.compare.on_update(self._compare_changed)
-            self.ghost_preset = gui.add_dropdown("ghost preset", self._preset_labels(),
-                                                 initial_value=self._ghost_default())
+            self.ghost_preset = gui.add_dropdown(
+                "ghost preset", self._preset_labels(), initial_value=self._ghost_default()
+            )
             self.ghost_preset.on_update(self._ghost_preset_changed)
             self.ghost_weights: _Bound | None = None  # built when compare mode starts
             self._ghost_folder = gui.add_folder("ghost weights", expand_by_default=False)
@@ -346,7 +502,7 @@ class Panel:
 
     def _speed_changed(self, event: Any) -> None:
         try:
-            self.session.set_sim_speed(float(2.0 ** self.sim_speed.value))
+            self.session.set_sim_speed(float(2.0**self.sim_speed.value))
         except PepperMPCError as exc:
             self.say(str(exc), True, event)
 
@@ -355,8 +511,9 @@ class Panel:
         return float(path.speed) if path is not None else 0.5
 
     def _ref_speed_changed(self, event: Any) -> None:
-        if getattr(_SYNC, "active", False) or math.isclose(self.speed.value, self._path_speed(),
-                                                            abs_tol=1e-9):
+        if getattr(_SYNC, "active", False) or math.isclose(
+            self.speed.value, self._path_speed(), abs_tol=1e-9
+        ):
             return
         try:
             self.session.set_speed(float(self.speed.value))
@@ -372,8 +529,11 @@ class Panel:
 
     def _push(self, event: Any) -> None:
         try:
-            self.session.push(float(self.push_dir.value), float(self.push_force.value),
-                              float(self.push_time.value))
+            self.session.push(
+                float(self.push_dir.value),
+                float(self.push_force.value),
+                float(self.push_time.value),
+            )
         except PepperMPCError as exc:
             self.say(str(exc), True, event)
 
@@ -391,16 +551,20 @@ class Panel:
 
     def _ghost_default(self) -> str:
         labels = self._preset_labels()
-        return "paper_set2" + SHIPPED_SUFFIX if "paper_set2" + SHIPPED_SUFFIX in labels \
-            else labels[0]
+        return (
+            "paper_set2" + SHIPPED_SUFFIX if "paper_set2" + SHIPPED_SUFFIX in labels else labels[0]
+        )
 
     def _refresh_presets(self, select: str | None = None) -> None:
         labels = self._preset_labels()
         for dropdown in (self.preset, self.ghost_preset):
             current = dropdown.value
             dropdown.options = labels
-            dropdown.value = select if (select in labels and dropdown is self.preset) else (
-                current if current in labels else labels[0])
+            dropdown.value = (
+                select
+                if (select in labels and dropdown is self.preset)
+                else (current if current in labels else labels[0])
+            )
 
     def _load_preset(self, event: Any) -> None:
         label = self.preset.value
@@ -436,8 +600,9 @@ class Panel:
             self.say(f"preset {name!r} exists (not overwritten)", True, event)
             return
         with client.gui.add_modal(f"Overwrite preset {name!r}?") as modal:
-            client.gui.add_markdown(f"The user preset **{name}** exists. Replace it with the "
-                                    "current settings?")
+            client.gui.add_markdown(
+                f"The user preset **{name}** exists. Replace it with the current settings?"
+            )
             yes = client.gui.add_button("Overwrite", color="red")
             no = client.gui.add_button("Cancel")
 
@@ -463,8 +628,9 @@ class Panel:
         except ConfigError:
             name = "preset"
         target = event.client if event.client is not None else self.server
-        target.send_file_download(f"{name}.yaml", self.store.text(config, name).encode(),
-                                  save_immediately=True)
+        target.send_file_download(
+            f"{name}.yaml", self.store.text(config, name).encode(), save_immediately=True
+        )
 
     def _upload_preset(self, event: Any) -> None:
         upload = self.upload.value
@@ -485,6 +651,7 @@ class Panel:
     def _draw_mode_changed(self, event: Any) -> None:
         scene = self.server.scene
         if self.draw_mode.value and self._draw_callback is None:
+
             @scene.on_click()
             def _(click: Any) -> None:
                 point = ground_point(click.ray_origin, click.ray_direction)
@@ -516,8 +683,9 @@ class Panel:
 
     def _export_path(self, event: Any) -> None:
         target = event.client if event.client is not None else self.server
-        target.send_file_download("path.yaml", self.session.path_yaml().encode(),
-                                  save_immediately=True)
+        target.send_file_download(
+            "path.yaml", self.session.path_yaml().encode(), save_immediately=True
+        )
 
     def _download_csv(self, event: Any, ghost: bool = False) -> None:
         try:
@@ -526,8 +694,9 @@ class Panel:
             self.say(str(exc), True, event)
             return
         target = event.client if event.client is not None else self.server
-        target.send_file_download("ghost_run.csv" if ghost else "run.csv", text.encode(),
-                                  save_immediately=True)
+        target.send_file_download(
+            "ghost_run.csv" if ghost else "run.csv", text.encode(), save_immediately=True
+        )
 
     def _rebuild_gizmos(self, force: bool = False) -> None:
         with self._gizmo_lock:
@@ -548,9 +717,14 @@ class Panel:
             self._gizmos = []
             for i, (x, y) in enumerate(waypoints):
                 gizmo = self.server.scene.add_transform_controls(
-                    f"/path/gizmo_{i}", scale=0.35, active_axes=(True, True, False),
-                    disable_rotations=True, disable_sliders=False, depth_test=False,
-                    position=(x, y, 0.02))
+                    f"/path/gizmo_{i}",
+                    scale=0.35,
+                    active_axes=(True, True, False),
+                    disable_rotations=True,
+                    disable_sliders=False,
+                    depth_test=False,
+                    position=(x, y, 0.02),
+                )
 
                 @gizmo.on_update
                 def _(event: Any, i: int = i, gizmo: Any = gizmo) -> None:
@@ -588,8 +762,9 @@ class Panel:
             return
         label = self.ghost_preset.value
         try:
-            self.session.set_config(self.store.load(label), preset=self.store.entry(label).name,
-                                    ghost=True)
+            self.session.set_config(
+                self.store.load(label), preset=self.store.entry(label).name, ghost=True
+            )
         except PepperMPCError as exc:
             self.say(str(exc), True, event)
 
@@ -602,8 +777,9 @@ class Panel:
             self._config_seen = config
             for bound in (self.weights, self.controller, self.advanced):
                 bound.sync(config)
-            if config.path is not None and not math.isclose(self.speed.value, config.path.speed,
-                                                            abs_tol=1e-9):
+            if config.path is not None and not math.isclose(
+                self.speed.value, config.path.speed, abs_tol=1e-9
+            ):
                 _SYNC.active = True
                 try:
                     self.speed.value = float(min(config.path.speed, 1.4))
@@ -624,8 +800,12 @@ class Panel:
         if fallen and not self._fallen:
             who = "The robot" if snap.main.fallen else "The ghost robot"
             for client in self.server.get_clients().values():
-                client.add_notification(f"{who} fell", f"at t = {snap.time:.1f} s: reset to "
-                                        "continue", color="red", auto_close_seconds=10.0)
+                client.add_notification(
+                    f"{who} fell",
+                    f"at t = {snap.time:.1f} s: reset to continue",
+                    color="red",
+                    auto_close_seconds=10.0,
+                )
         self._fallen = fallen
         label = "Pause" if snap.playing else "Play"
         if self.play.label != label:
@@ -650,8 +830,11 @@ def _fmt(value: float, digits: int = 3) -> str:
 def status_markdown(snap: Snapshot, config: Config) -> str:
     """The live numbers as a small markdown table (main lane, and the ghost beside it)."""
     lanes = [snap.main] + ([snap.ghost] if snap.ghost is not None else [])
-    head = "| | " + " | ".join(
-        "main" if lane.label == "main" else f"ghost ({lane.preset})" for lane in lanes) + " |"
+    head = (
+        "| | "
+        + " | ".join("main" if lane.label == "main" else f"ghost ({lane.preset})" for lane in lanes)
+        + " |"
+    )
     rows = [head, "|---|" + "---|" * len(lanes)]
 
     def row(name: str, fn: Callable[[dict], str]) -> None:
@@ -659,42 +842,67 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
 
     row("tracking error (cm)", lambda n: f"{n['tracking_error'] * 100:.1f}")
     row("rms, last 20 s (cm)", lambda n: f"{n['tracking_rms_window'] * 100:.1f}")
-    row("CoP use of D'' (%)",
-        lambda n: f"{n['cop_ratio'] * 100:.0f} (max {n['max_cop_ratio'] * 100:.0f})")
+    row(
+        "CoP use of D'' (%)",
+        lambda n: f"{n['cop_ratio'] * 100:.0f} (max {n['max_cop_ratio'] * 100:.0f})",
+    )
     row("CoP margin to D (mm)", lambda n: f"{n['margin_d'] * 1000:.0f}")
     row("QP status", lambda n: n["status"] + (" FALLEN" if n["fallen"] else ""))
-    row("QP failures", lambda n: f"{n['failures']}" + (f" ({n['errors']} errors)"
-                                                      if n["errors"] else ""))
+    row(
+        "QP failures",
+        lambda n: f"{n['failures']}" + (f" ({n['errors']} errors)" if n["errors"] else ""),
+    )
     row("solve time (ms)", lambda n: f"{n['solve_ms']:.2f} (med {n['solve_ms_median']:.2f})")
     n = snap.main.numbers
     w = config.weights
-    weights = (f"alpha = {_fmt(w.alpha1)}, {_fmt(w.alpha2)}, {_fmt(w.alpha3)}, "
-               f"{_fmt(w.alpha4)}; zeta_f = {_fmt(w.zeta_f)}")
+    weights = (
+        f"alpha = {_fmt(w.alpha1)}, {_fmt(w.alpha2)}, {_fmt(w.alpha3)}, "
+        f"{_fmt(w.alpha4)}; zeta_f = {_fmt(w.zeta_f)}"
+    )
     state = "playing" if snap.playing else "paused"
     fall = "\n\n**The robot has fallen.** Reset to continue." if snap.main.fallen else ""
     rtf = f"{n.get('rtf', 0.0):.2f}" if snap.playing else "-"
-    return (f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
-            f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
-            f"{weights}\n\n" + "\n".join(rows) + fall
-            + (f"\n\n{snap.message}" if snap.message else ""))
+    return (
+        f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
+        f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
+        f"{weights}\n\n" + "\n".join(rows) + fall + (f"\n\n{snap.message}" if snap.message else "")
+    )
 
 
 class _Plots:
     """The live uPlot charts in a panel docked to the left (rolling window)."""
 
     SPECS = {
-        "base": ("base position vs reference (m)",
-                 ("base x", "ref x", "base y", "ref y"),
-                 ("#1f6fe0", "#f0b400", "#9b30d0", "#f07000"), (1, 5, 1, 5)),
-        "cop": ("CoP - b (m), bounds of D''", ("x", "y", "+3r~", "-3r~"),
-                ("#d03020", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
-        "body": ("c - b (m), bounds of H", ("x", "y", "+k_x", "-k_x", "+k_y", "-k_y"),
-                 ("#d03090", "#3060d0", "#999999", "#999999", "#bbbbbb", "#bbbbbb"),
-                 (1, 1, 4, 4, 2, 2)),
-        "vel": ("base velocity (m/s), limits", ("vx", "vy", "+v", "-v"),
-                ("#1f6fe0", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
-        "acc": ("base acceleration (m/s^2), limits", ("ax", "ay", "+a", "-a"),
-                ("#1f6fe0", "#20a050", "#999999", "#999999"), (1, 1, 4, 4)),
+        "base": (
+            "base position vs reference (m)",
+            ("base x", "ref x", "base y", "ref y"),
+            ("#1f6fe0", "#f0b400", "#9b30d0", "#f07000"),
+            (1, 5, 1, 5),
+        ),
+        "cop": (
+            "CoP - b (m), bounds of D''",
+            ("x", "y", "+3r~", "-3r~"),
+            ("#d03020", "#20a050", "#999999", "#999999"),
+            (1, 1, 4, 4),
+        ),
+        "body": (
+            "c - b (m), bounds of H",
+            ("x", "y", "+k_x", "-k_x", "+k_y", "-k_y"),
+            ("#d03090", "#3060d0", "#999999", "#999999", "#bbbbbb", "#bbbbbb"),
+            (1, 1, 4, 4, 2, 2),
+        ),
+        "vel": (
+            "base velocity (m/s), limits",
+            ("vx", "vy", "+v", "-v"),
+            ("#1f6fe0", "#20a050", "#999999", "#999999"),
+            (1, 1, 4, 4),
+        ),
+        "acc": (
+            "base acceleration (m/s^2), limits",
+            ("ax", "ay", "+a", "-a"),
+            ("#1f6fe0", "#20a050", "#999999", "#999999"),
+            (1, 1, 4, 4),
+        ),
         "qp": ("QP solve time (ms)", ("solve",), ("#555555",), (1,)),
     }
 
@@ -706,13 +914,16 @@ class _Plots:
             for key, (title, names, colors, dash) in self.SPECS.items():
                 self.handles[key] = server.gui.add_uplot(
                     data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
-                    series=self._series(names, colors, dash), title=title, height=150,
-                    legend={"show": True}, scales={"x": {"time": False}})
+                    series=self._series(names, colors, dash),
+                    title=title,
+                    height=150,
+                    legend={"show": True},
+                    scales={"x": {"time": False}},
+                )
         self.panel.dock_left()
 
     @staticmethod
-    def _series(names: tuple[str, ...], colors: tuple[str, ...], dash: tuple[int, ...]
-                ) -> tuple:
+    def _series(names: tuple[str, ...], colors: tuple[str, ...], dash: tuple[int, ...]) -> tuple:
         series: list[viser.uplot.Series] = [{"label": "t (s)"}]
         for name, color, d in zip(names, colors, dash, strict=True):
             s: viser.uplot.Series = {"label": name, "stroke": color, "width": 1.5}
@@ -730,10 +941,22 @@ class _Plots:
         ones = np.ones_like(t)
         data = {
             "base": (t, p["base_x"], p["ref_x"], p["base_y"], p["ref_y"]),
-            "cop": (t, p["cop_rel_x"], p["cop_rel_y"], n["bound_cop"] * ones,
-                    -n["bound_cop"] * ones),
-            "body": (t, p["body_rel_x"], p["body_rel_y"], n["bound_kx"] * ones,
-                     -n["bound_kx"] * ones, n["bound_ky"] * ones, -n["bound_ky"] * ones),
+            "cop": (
+                t,
+                p["cop_rel_x"],
+                p["cop_rel_y"],
+                n["bound_cop"] * ones,
+                -n["bound_cop"] * ones,
+            ),
+            "body": (
+                t,
+                p["body_rel_x"],
+                p["body_rel_y"],
+                n["bound_kx"] * ones,
+                -n["bound_kx"] * ones,
+                n["bound_ky"] * ones,
+                -n["bound_ky"] * ones,
+            ),
             "vel": (t, p["vx"], p["vy"], n["bound_v"] * ones, -n["bound_v"] * ones),
             "acc": (t, p["ax"], p["ay"], n["bound_a"] * ones, -n["bound_a"] * ones),
             "qp": (t, p["solve_ms"]),
@@ -745,13 +968,23 @@ class _Plots:
             for key, (_title, names, colors, dash) in self.SPECS.items():
                 series = self._series(names, colors, dash)
                 if ghost_on and key in ("base", "cop", "body", "qp"):
-                    series = series + ({"label": "ghost " + names[0], "stroke": "#ff8c1e",
-                                        "width": 1.5, "dash": [2, 2]},)
+                    series = series + (
+                        {
+                            "label": "ghost " + names[0],
+                            "stroke": "#ff8c1e",
+                            "width": 1.5,
+                            "dash": [2, 2],
+                        },
+                    )
                     if key != "qp":
-                        series = series + ({"label": "ghost " + names[1 if key != "base"
-                                                                        else 2],
-                                            "stroke": "#ffb060", "width": 1.5,
-                                            "dash": [2, 2]},)
+                        series = series + (
+                            {
+                                "label": "ghost " + names[1 if key != "base" else 2],
+                                "stroke": "#ffb060",
+                                "width": 1.5,
+                                "dash": [2, 2],
+                            },
+                        )
                 self.handles[key].series = series
         if ghost_on:
             data["base"] += (g["base_x"], g["base_y"])

@@ -52,8 +52,11 @@ def validate_name(name: str) -> str:
     if stripped.lower().endswith((".yaml", ".yml")):
         stripped = stripped.rsplit(".", 1)[0]
     if not _NAME_RE.fullmatch(stripped):  # "$" alone lets a trailing "\n" in
-        raise ConfigError("a preset name uses letters, digits, '_', '-', '.' and spaces, "
-                          "and does not start with '.', '-' or a space", "name")
+        raise ConfigError(
+            "a preset name uses letters, digits, '_', '-', '.' and spaces, "
+            "and does not start with '.', '-' or a space",
+            "name",
+        )
     return stripped
 
 
@@ -131,8 +134,9 @@ class PresetStore:
         """
         name = validate_name(name)
         if name in self.shipped():
-            raise ConfigError(f"{name!r} is a shipped preset (read-only): choose another name",
-                              "name")
+            raise ConfigError(
+                f"{name!r} is a shipped preset (read-only): choose another name", "name"
+            )
         path = self.user_path(name)
         if path.exists() and not overwrite:
             raise PresetExistsError(f"preset {name!r} exists: confirm to overwrite", "name")

@@ -51,8 +51,9 @@ def _hull(points: np.ndarray) -> trimesh.Trimesh:
 
 def _ring(center_xy: np.ndarray, radius: float, z: float, count: int = 24) -> np.ndarray:
     a = np.linspace(0.0, 2.0 * math.pi, count, endpoint=False)
-    return np.column_stack([center_xy[0] + radius * np.cos(a), center_xy[1] + radius * np.sin(a),
-                            np.full(count, z)])
+    return np.column_stack(
+        [center_xy[0] + radius * np.cos(a), center_xy[1] + radius * np.sin(a), np.full(count, z)]
+    )
 
 
 def _frustum(z0: float, r0: float, z1: float, r1: float, sx: float = 1.0) -> trimesh.Trimesh:
@@ -62,16 +63,18 @@ def _frustum(z0: float, r0: float, z1: float, r1: float, sx: float = 1.0) -> tri
     return _hull(pts)
 
 
-def _ellipsoid(center: tuple[float, float, float], radii: tuple[float, float, float]
-               ) -> trimesh.Trimesh:
+def _ellipsoid(
+    center: tuple[float, float, float], radii: tuple[float, float, float]
+) -> trimesh.Trimesh:
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
     mesh.apply_scale(radii)
     mesh.apply_translation(center)
     return mesh
 
 
-def _capsule(start: tuple[float, float, float], end: tuple[float, float, float], radius: float
-             ) -> trimesh.Trimesh:
+def _capsule(
+    start: tuple[float, float, float], end: tuple[float, float, float], radius: float
+) -> trimesh.Trimesh:
     """A capsule from ``start`` to ``end``, as the hull of two spheres."""
     s = trimesh.creation.icosphere(subdivisions=2, radius=radius)
     return _hull(np.vstack([s.vertices + start, s.vertices + end]))
@@ -88,11 +91,14 @@ def pepper_parts(wheel_radius_from_center: float = 0.18) -> list[Part]:
     wheel_angles = np.radians([-60.0, 60.0, 180.0])  # as geometry.triangle_vertices
     corners = wr * 0.72 * np.column_stack([np.cos(wheel_angles), np.sin(wheel_angles)])
     # Base skirt: rounded triangle, wide at the floor and narrowing to the knee.
-    skirt_pts = np.vstack([_ring(c, 0.11, 0.035) for c in corners]
-                          + [_ring(c * 0.55, 0.085, PIVOT_HEIGHT - 0.02) for c in corners])
+    skirt_pts = np.vstack(
+        [_ring(c, 0.11, 0.035) for c in corners]
+        + [_ring(c * 0.55, 0.085, PIVOT_HEIGHT - 0.02) for c in corners]
+    )
     parts = [Part("base", "lower", *_arrays(_hull(skirt_pts)), WHITE)]
-    bumper = np.vstack([_ring(c, 0.114, 0.012) for c in corners]
-                       + [_ring(c, 0.114, 0.05) for c in corners])
+    bumper = np.vstack(
+        [_ring(c, 0.114, 0.012) for c in corners] + [_ring(c, 0.114, 0.05) for c in corners]
+    )
     parts.append(Part("bumper", "lower", *_arrays(_hull(bumper)), GREY))
     for i, a in enumerate(wheel_angles):
         wheel = trimesh.creation.icosphere(subdivisions=2, radius=0.045)
@@ -104,9 +110,19 @@ def pepper_parts(wheel_radius_from_center: float = 0.18) -> list[Part]:
         ("knee", _ellipsoid((0.0, 0.0, 0.0), (0.085, 0.095, 0.06)), GREY),
         ("leg", _frustum(0.0, 0.095, 0.36, 0.075, sx=0.85), WHITE),
         ("hip", _ellipsoid((0.0, 0.0, 0.38), (0.09, 0.12, 0.06)), GREY),
-        ("torso", _hull(np.vstack([_ring(np.zeros(2), 0.11, 0.40) * [1.0, 1.25, 1.0],
-                                   _ring(np.zeros(2), 0.13, 0.60) * [1.0, 1.25, 1.0],
-                                   _ring(np.zeros(2), 0.10, 0.72) * [1.0, 1.4, 1.0]])), WHITE),
+        (
+            "torso",
+            _hull(
+                np.vstack(
+                    [
+                        _ring(np.zeros(2), 0.11, 0.40) * [1.0, 1.25, 1.0],
+                        _ring(np.zeros(2), 0.13, 0.60) * [1.0, 1.25, 1.0],
+                        _ring(np.zeros(2), 0.10, 0.72) * [1.0, 1.4, 1.0],
+                    ]
+                )
+            ),
+            WHITE,
+        ),
         ("tablet", trimesh.creation.box(extents=(0.02, 0.2, 0.14)), SCREEN),
         ("neck", _frustum(0.70, 0.045, 0.78, 0.04), GREY),
         ("head", _ellipsoid((0.0, 0.0, 0.87), (0.115, 0.125, 0.12)), WHITE),
@@ -115,14 +131,22 @@ def pepper_parts(wheel_radius_from_center: float = 0.18) -> list[Part]:
     ]
     upper[4][1].apply_translation((0.135, 0.0, 0.55))
     for side, y in (("l", 1.0), ("r", -1.0)):
-        upper.append((f"shoulder_{side}", _ellipsoid((0.0, y * 0.2, 0.68), (0.05, 0.05, 0.05)),
-                      WHITE))
-        upper.append((f"arm_{side}", _capsule((0.0, y * 0.21, 0.66), (0.06, y * 0.23, 0.46),
-                                              0.038), WHITE))
-        upper.append((f"forearm_{side}", _capsule((0.06, y * 0.23, 0.46),
-                                                  (0.16, y * 0.2, 0.36), 0.032), WHITE))
-        upper.append((f"hand_{side}", _ellipsoid((0.18, y * 0.19, 0.34), (0.03, 0.02, 0.035)),
-                      GREY))
+        upper.append(
+            (f"shoulder_{side}", _ellipsoid((0.0, y * 0.2, 0.68), (0.05, 0.05, 0.05)), WHITE)
+        )
+        upper.append(
+            (f"arm_{side}", _capsule((0.0, y * 0.21, 0.66), (0.06, y * 0.23, 0.46), 0.038), WHITE)
+        )
+        upper.append(
+            (
+                f"forearm_{side}",
+                _capsule((0.06, y * 0.23, 0.46), (0.16, y * 0.2, 0.36), 0.032),
+                WHITE,
+            )
+        )
+        upper.append(
+            (f"hand_{side}", _ellipsoid((0.18, y * 0.19, 0.34), (0.03, 0.02, 0.035)), GREY)
+        )
     for name, mesh, color in upper:
         parts.append(Part(name, "upper", *_arrays(mesh), color))
     return parts
@@ -133,6 +157,7 @@ def _arrays(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- poses
+
 
 def quat_about(axis: np.ndarray, angle: float) -> np.ndarray:
     """Quaternion (4,) of a turn by ``angle`` (rad) about ``axis`` (3,); identity if axis is 0."""
@@ -148,8 +173,14 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply b, then a)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -176,8 +207,15 @@ class RobotPose:
     pivot: np.ndarray
 
 
-def robot_pose(base: np.ndarray, yaw: float, body: np.ndarray, body_height: float,
-               support_radius: float, tilt: float = 0.0, tilt_edge: int = -1) -> RobotPose:
+def robot_pose(
+    base: np.ndarray,
+    yaw: float,
+    body: np.ndarray,
+    body_height: float,
+    support_radius: float,
+    tilt: float = 0.0,
+    tilt_edge: int = -1,
+) -> RobotPose:
     """Pose of the drawn robot.
 
     Args:

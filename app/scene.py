@@ -85,8 +85,13 @@ def cop_color(ratio: float, margin_d: float) -> tuple[int, int, int]:
 class _RobotNodes:
     """The mesh of one robot: a frame for the base, a frame at the pivot for the lean."""
 
-    def __init__(self, server: viser.ViserServer, root: str, opacity: float | None,
-                 tint: tuple[int, int, int] | None) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        root: str,
+        opacity: float | None,
+        tint: tuple[int, int, int] | None,
+    ) -> None:
         self.upper_meshes: list = []
         self.root = server.scene.add_frame(root, show_axes=False)
         self.upper = server.scene.add_frame(f"{root}/upper", show_axes=False)
@@ -96,8 +101,14 @@ class _RobotNodes:
             name = f"{root}/{part.name}" if lower else f"{root}/upper/{part.name}"
             # The skirt is see-through so that D, D', D'' and the CoP under it stay visible.
             alpha = opacity if opacity is not None else (BASE_OPACITY if lower else None)
-            mesh = server.scene.add_mesh_simple(name, part.vertices, part.faces, color=color,
-                                                opacity=alpha, cast_shadow=opacity is None)
+            mesh = server.scene.add_mesh_simple(
+                name,
+                part.vertices,
+                part.faces,
+                color=color,
+                opacity=alpha,
+                cast_shadow=opacity is None,
+            )
             if not lower and opacity is None:
                 self.upper_meshes.append(mesh)
 
@@ -106,20 +117,27 @@ class _RobotNodes:
         for mesh in self.upper_meshes:
             mesh.opacity = SEE_THROUGH_OPACITY if on else None
 
-    def add_mass_points(self, server: viser.ViserServer, color_b: tuple[int, int, int],
-                        color_c: tuple[int, int, int], line: tuple[int, int, int]) -> None:
+    def add_mass_points(
+        self,
+        server: viser.ViserServer,
+        color_b: tuple[int, int, int],
+        color_c: tuple[int, int, int],
+        line: tuple[int, int, int],
+    ) -> None:
         """b, c and the line b - c, carried by the robot: c sits on the lean axis at the
         height h (that is how the pose is computed), b at l under the pivot."""
         root = self.root.name
         seg = np.zeros((2, 2, 3), dtype=np.float32)
-        self.b = server.scene.add_icosphere(f"{root}/b", radius=0.03, color=color_b,
-                                            subdivisions=2)
-        self.c = server.scene.add_icosphere(f"{root}/upper/c", radius=0.035, color=color_c,
-                                            subdivisions=2)
-        self.b_to_pivot = server.scene.add_line_segments(f"{root}/b_to_pivot", seg[:1], line,
-                                                         thickness=0.01)
-        self.pivot_to_c = server.scene.add_line_segments(f"{root}/upper/pivot_to_c", seg[:1],
-                                                         line, thickness=0.01)
+        self.b = server.scene.add_icosphere(f"{root}/b", radius=0.03, color=color_b, subdivisions=2)
+        self.c = server.scene.add_icosphere(
+            f"{root}/upper/c", radius=0.035, color=color_c, subdivisions=2
+        )
+        self.b_to_pivot = server.scene.add_line_segments(
+            f"{root}/b_to_pivot", seg[:1], line, thickness=0.01
+        )
+        self.pivot_to_c = server.scene.add_line_segments(
+            f"{root}/upper/pivot_to_c", seg[:1], line, thickness=0.01
+        )
         self._heights: tuple[float, float] | None = None
 
     def place(self, view: LaneView) -> None:
@@ -134,10 +152,12 @@ class _RobotNodes:
             pivot = float(robot.pivot[2])
             self.b.position = (0.0, 0.0, view.base_height)
             self.c.position = (0.0, 0.0, view.body_height - pivot)
-            self.b_to_pivot.points = np.array([[[0, 0, view.base_height], [0, 0, pivot]]],
-                                              np.float32)
-            self.pivot_to_c.points = np.array([[[0, 0, 0], [0, 0, view.body_height - pivot]]],
-                                              np.float32)
+            self.b_to_pivot.points = np.array(
+                [[[0, 0, view.base_height], [0, 0, pivot]]], np.float32
+            )
+            self.pivot_to_c.points = np.array(
+                [[[0, 0, 0], [0, 0, view.body_height - pivot]]], np.float32
+            )
 
     @property
     def visible(self) -> bool:
@@ -156,9 +176,17 @@ class Scene:
         self.server = server
         sc = server.scene
         sc.set_up_direction("+z")
-        sc.add_grid("/grid", width=12.0, height=12.0, cell_size=0.25, section_size=1.0,
-                    position=(1.25, 1.0, 0.0), plane_opacity=0.0,
-                    cell_color=(215, 215, 220), section_color=(175, 175, 185))
+        sc.add_grid(
+            "/grid",
+            width=12.0,
+            height=12.0,
+            cell_size=0.25,
+            section_size=1.0,
+            position=(1.25, 1.0, 0.0),
+            plane_opacity=0.0,
+            cell_color=(215, 215, 220),
+            section_color=(175, 175, 185),
+        )
         self.robot = _RobotNodes(server, "/robot", None, None)
         self.ghost = _RobotNodes(server, "/ghost", 0.35, C_GHOST)
         self.ghost.visible = False
@@ -169,44 +197,62 @@ class Scene:
         # D (and H in follow_path yaw mode) turning with the base. A frame only moves them.
         self.shapes = sc.add_frame("/shapes", show_axes=False)
         self.shapes_turning = sc.add_frame("/shapes_turning", show_axes=False)
-        self.triangle = sc.add_line_segments("/shapes_turning/triangle_D", seg, C_TRIANGLE,
-                                             thickness=0.014)
+        self.triangle = sc.add_line_segments(
+            "/shapes_turning/triangle_D", seg, C_TRIANGLE, thickness=0.014
+        )
         self.circle = sc.add_line_segments("/shapes/circle_D1", seg, C_CIRCLE, thickness=0.008)
-        self.octagon = sc.add_line_segments("/shapes/octagon_D2", seg, C_OCTAGON,
-                                            thickness=0.012)
-        self.rectangle = sc.add_line_segments("/shapes/rectangle_H", seg, C_RECT,
-                                              thickness=0.01)
-        self.rectangle_turning = sc.add_line_segments("/shapes_turning/rectangle_H", seg,
-                                                      C_RECT, thickness=0.01, visible=False)
+        self.octagon = sc.add_line_segments("/shapes/octagon_D2", seg, C_OCTAGON, thickness=0.012)
+        self.rectangle = sc.add_line_segments("/shapes/rectangle_H", seg, C_RECT, thickness=0.01)
+        self.rectangle_turning = sc.add_line_segments(
+            "/shapes_turning/rectangle_H", seg, C_RECT, thickness=0.01, visible=False
+        )
         self._local_shapes: dict[str, np.ndarray] | None = None
         self._rect_turns = False
-        self.c_ground = sc.add_icosphere("/points/c_ground", radius=0.022, color=C_BODY,
-                                         subdivisions=2, scale=(1.0, 1.0, 0.25))
-        self.cop = sc.add_icosphere("/points/cop", radius=0.03, color=C_COP_OK, subdivisions=2,
-                                    scale=(1.0, 1.0, 0.3))
+        self.c_ground = sc.add_icosphere(
+            "/points/c_ground", radius=0.022, color=C_BODY, subdivisions=2, scale=(1.0, 1.0, 0.25)
+        )
+        self.cop = sc.add_icosphere(
+            "/points/cop", radius=0.03, color=C_COP_OK, subdivisions=2, scale=(1.0, 1.0, 0.3)
+        )
         self.cop_color = C_COP_OK
         self.path = sc.add_line_segments("/path/line", seg, C_PATH, thickness=0.012)
-        self.waypoints = sc.add_point_cloud("/path/waypoints", np.zeros((1, 3), np.float32),
-                                            C_WAYPOINT, point_size=0.045, point_shape="circle",
-                                            precision="float32")
+        self.waypoints = sc.add_point_cloud(
+            "/path/waypoints",
+            np.zeros((1, 3), np.float32),
+            C_WAYPOINT,
+            point_size=0.045,
+            point_shape="circle",
+            precision="float32",
+        )
         self.ref = sc.add_icosphere("/path/reference", radius=0.04, color=C_REF, subdivisions=2)
-        self.ref_horizon = sc.add_point_cloud("/path/reference_horizon",
-                                              np.zeros((1, 3), np.float32), C_REF,
-                                              point_size=0.03, point_shape="circle",
-                                              precision="float32")
+        self.ref_horizon = sc.add_point_cloud(
+            "/path/reference_horizon",
+            np.zeros((1, 3), np.float32),
+            C_REF,
+            point_size=0.03,
+            point_shape="circle",
+            precision="float32",
+        )
         self.h_base = sc.add_line_segments("/horizon/base", seg, C_BASE, thickness=0.012)
         self.h_body = sc.add_line_segments("/horizon/body", seg, C_BODY, thickness=0.01)
         self.h_cop = sc.add_line_segments("/horizon/cop", seg, C_HORIZON_COP, thickness=0.008)
         self.trail_base = sc.add_line_segments("/trail/base", seg, C_BASE, thickness=0.01)
         self.trail_cop = sc.add_line_segments("/trail/cop", seg, C_COP_OK, thickness=0.008)
-        self.g_cop = sc.add_icosphere("/ghost_points/cop", radius=0.03, color=C_GHOST,
-                                      subdivisions=2, scale=(1.0, 1.0, 0.3), visible=False)
-        self.g_h_base = sc.add_line_segments("/ghost_horizon/base", seg, C_GHOST,
-                                             thickness=0.01, visible=False)
-        self.g_trail = sc.add_line_segments("/ghost_trail/base", seg, C_GHOST, thickness=0.008,
-                                            visible=False)
-        self.fall = sc.add_label("/fall_label", "FALLEN", visible=False,
-                                 font_screen_scale=2.0)
+        self.g_cop = sc.add_icosphere(
+            "/ghost_points/cop",
+            radius=0.03,
+            color=C_GHOST,
+            subdivisions=2,
+            scale=(1.0, 1.0, 0.3),
+            visible=False,
+        )
+        self.g_h_base = sc.add_line_segments(
+            "/ghost_horizon/base", seg, C_GHOST, thickness=0.01, visible=False
+        )
+        self.g_trail = sc.add_line_segments(
+            "/ghost_trail/base", seg, C_GHOST, thickness=0.008, visible=False
+        )
+        self.fall = sc.add_label("/fall_label", "FALLEN", visible=False, font_screen_scale=2.0)
         self._seq = -1
         self._ghost_on = False
         self._path_drawn: object = None

@@ -18,9 +18,17 @@ from pepper_mpc.config import resolve_preset
 from pepper_mpc.files import atomic_write_bytes
 
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--enable-unsafe-swiftshader"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,8 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--see-through", action="store_true")
     parser.add_argument("--width", type=int, default=1600)
     parser.add_argument("--height", type=int, default=1000)
-    parser.add_argument("--settle", type=float, default=8.0,
-                        help="wall seconds for the page to render (software WebGL)")
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=8.0,
+        help="wall seconds for the page to render (software WebGL)",
+    )
     args = parser.parse_args(argv)
 
     from playwright.sync_api import sync_playwright
@@ -43,8 +55,15 @@ def main(argv: list[str] | None = None) -> int:
     from .cli import Dashboard
 
     with tempfile.TemporaryDirectory() as presets:
-        dash = Dashboard("127.0.0.1", 0, presets, resolve_preset(args.preset), args.preset,
-                         playing=False, scenario=args.scenario)
+        dash = Dashboard(
+            "127.0.0.1",
+            0,
+            presets,
+            resolve_preset(args.preset),
+            args.preset,
+            playing=False,
+            scenario=args.scenario,
+        )
         session = dash.session
         if args.compare:
             session.set_compare(resolve_preset(args.compare), preset=args.compare)
@@ -65,14 +84,12 @@ def main(argv: list[str] | None = None) -> int:
         dash.start_frame_thread()
         try:
             with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                            args=FLAGS)
-                page = browser.new_page(viewport={"width": args.width,
-                                                  "height": args.height})
+                browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+                page = browser.new_page(viewport={"width": args.width, "height": args.height})
                 page.goto(f"http://127.0.0.1:{dash.port}/")
                 page.wait_for_function(
-                    "() => !document.body.innerText.includes('Connecting...')",
-                    timeout=30_000)
+                    "() => !document.body.innerText.includes('Connecting...')", timeout=30_000
+                )
                 time.sleep(args.settle)
                 # Close viser's "software WebGL" notice: it is about this headless browser.
                 for button in page.locator(".mantine-Notification-root button").all():

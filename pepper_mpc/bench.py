@@ -73,12 +73,10 @@ TARGETS = (
     ("piqp_median_us", "piqp controller median per period (shortcut)", "us", 800.0, "max"),
     ("piqp_noshortcut_median_us", "piqp controller median, no shortcut", "us", 800.0, "max"),
     ("best_speedup", "best variant vs baseline (medians)", "x", 50.0, "min"),
-    ("kinematic_daqp_periods_per_s", "closed loop daqp, kinematic", "periods/s", 10000.0,
-     "min"),
+    ("kinematic_daqp_periods_per_s", "closed loop daqp, kinematic", "periods/s", 10000.0, "min"),
     ("dynamic_daqp_periods_per_s", "closed loop daqp, dynamic", "periods/s", 2000.0, "min"),
     ("weight_change_ms", "weight change (retuned + first period, daqp)", "ms", 2.0, "max"),
-    ("horizon_change_ms", "horizon change to N = 40 (+ first period, daqp)", "ms", 20.0,
-     "max"),
+    ("horizon_change_ms", "horizon change to N = 40 (+ first period, daqp)", "ms", 20.0, "max"),
     ("import_s", "import pepper_mpc", "s", 0.3, "max"),
 )
 
@@ -96,13 +94,16 @@ class Effort:
     @staticmethod
     def of(quick: bool) -> Effort:
         if quick:
-            return Effort(rounds=2, horizon_rounds=1, throughput_rounds=2, change_repeats=3,
-                          import_repeats=3)
-        return Effort(rounds=15, horizon_rounds=4, throughput_rounds=10, change_repeats=15,
-                      import_repeats=7)
+            return Effort(
+                rounds=2, horizon_rounds=1, throughput_rounds=2, change_repeats=3, import_repeats=3
+            )
+        return Effort(
+            rounds=15, horizon_rounds=4, throughput_rounds=10, change_repeats=15, import_repeats=7
+        )
 
 
 # ----------------------------------------------------------------------------- variants
+
 
 class Variant:
     """One way of computing a period's command: :meth:`step` returns the command and the
@@ -128,8 +129,14 @@ class Variant:
     def _command(self, problem: MPCProblem, state: RobotState, x: np.ndarray) -> Command:
         # Fixed yaw, heading held and zero yaw rate (this scenario): no yaw acceleration.
         base_jerk, body_jerk = problem.first_jerks(x)
-        return Command(duration=self.T, base_start=state.base, body_start=state.body,
-                       base_jerk=base_jerk, body_jerk=body_jerk, yaw_rate=state.yaw_rate)
+        return Command(
+            duration=self.T,
+            base_start=state.base,
+            body_start=state.body,
+            base_jerk=base_jerk,
+            body_jerk=body_jerk,
+            yaw_rate=state.yaw_rate,
+        )
 
 
 class RebuildVariant(Variant):
@@ -139,8 +146,9 @@ class RebuildVariant(Variant):
         super().__init__(config)
         self.solver = solver
         self.key = "baseline" if solver == "piqp" else "rebuild_daqp"
-        self.label = ("baseline: rebuild + new piqp" if solver == "piqp"
-                      else "rebuild + daqp one-shot")
+        self.label = (
+            "baseline: rebuild + new piqp" if solver == "piqp" else "rebuild + daqp one-shot"
+        )
         if solver == "daqp":
             import daqp
 
@@ -158,8 +166,12 @@ class RebuildVariant(Variant):
         else:
             # daqp.solve takes writable C-ordered buffers: the copies are part of one-shot use.
             x, _fval, flag, _info = self._daqp.solve(
-                np.array(p.hessian), np.array(g), np.array(p.constraint_matrix, order="C"),
-                np.array(hi), np.array(lo))
+                np.array(p.hessian),
+                np.array(g),
+                np.array(p.constraint_matrix, order="C"),
+                np.array(hi),
+                np.array(lo),
+            )
             x = np.array(x) if flag > 0 else None
         solved = time.perf_counter()
         if x is None:
@@ -234,16 +246,20 @@ def make_variants(config: Config) -> list[Variant]:
         variants.append(RebuildVariant(config, "daqp"))
     variants += [ControllerVariant(config, "piqp", False), ControllerVariant(config, "piqp", True)]
     if have_daqp:
-        variants += [ControllerVariant(config, "daqp", False),
-                     ControllerVariant(config, "daqp", True)]
+        variants += [
+            ControllerVariant(config, "daqp", False),
+            ControllerVariant(config, "daqp", True),
+        ]
     variants.append(FloorVariant(config))
     return variants
 
 
 # ----------------------------------------------------------------------------- measuring
 
-def closed_loop(variant: Variant, config: Config, scenario: Scenario
-                ) -> tuple[np.ndarray, np.ndarray]:
+
+def closed_loop(
+    variant: Variant, config: Config, scenario: Scenario
+) -> tuple[np.ndarray, np.ndarray]:
     """One closed-loop run of ``variant`` on the kinematic plant.
 
     Returns:
@@ -253,8 +269,9 @@ def closed_loop(variant: Variant, config: Config, scenario: Scenario
     """
     T, N = config.controller.period, config.controller.horizon
     periods = int(round(scenario.duration / T)) + 1
-    sim = make_simulator(dataclasses.replace(config, sim=dataclasses.replace(
-        config.sim, kind="kinematic")))
+    sim = make_simulator(
+        dataclasses.replace(config, sim=dataclasses.replace(config.sim, kind="kinematic"))
+    )
     sim.reset(RobotState.at_rest(scenario.path.at_distance(0.0)[0]))
     variant.reset()
     base = np.empty((periods, 2))
@@ -325,13 +342,14 @@ def measure_variants(config: Config, scenario: Scenario, rounds: int) -> dict[st
     comparable = [v.key for v in variants if v.same_problem]
     worst = (0.0, "", "")
     for i, a in enumerate(comparable):
-        for b in comparable[i + 1:]:
+        for b in comparable[i + 1 :]:
             d = _trajectory_difference(trajectories[a], trajectories[b])
             if d > worst[0]:
                 worst = (d, a, b)
-    return {"variants": out,
-            "max_trajectory_diff": {"m": worst[0], "between": [worst[1], worst[2]],
-                                    "over": comparable}}
+    return {
+        "variants": out,
+        "max_trajectory_diff": {"m": worst[0], "between": [worst[1], worst[2]], "over": comparable},
+    }
 
 
 def measure_horizons(config: Config, scenario: Scenario, rounds: int) -> dict[str, Any]:
@@ -344,8 +362,11 @@ def measure_horizons(config: Config, scenario: Scenario, rounds: int) -> dict[st
         for solver in solvers:
             v = ControllerVariant(cfg, solver, True)
             t = np.concatenate([closed_loop(v, cfg, scenario)[1] for _ in range(rounds)])
-            row[solver] = {**_stats(t[:, 0]), "shortcut_share": v.shortcuts / len(t),
-                           "failures": v.failures}
+            row[solver] = {
+                **_stats(t[:, 0]),
+                "shortcut_share": v.shortcuts / len(t),
+                "failures": v.failures,
+            }
         out[str(N)] = row
     return out
 
@@ -374,13 +395,15 @@ def measure_throughput(config: Config, scenario: Scenario, rounds: int) -> dict[
                 rates.append(run.periods / (time.perf_counter() - start))
                 cpu_rates.append(run.periods / (time.thread_time() - cpu_start))
             rate = float(np.median(rates))
-            out[kind][solver] = {"periods_per_s": rate, "real_time_factor": rate * T,
-                                 "periods_per_cpu_s": float(np.median(cpu_rates))}
+            out[kind][solver] = {
+                "periods_per_s": rate,
+                "real_time_factor": rate * T,
+                "periods_per_cpu_s": float(np.median(cpu_rates)),
+            }
     return out
 
 
-def _first_period(controller: Controller, state: RobotState, window: ReferenceWindow
-                  ) -> float:
+def _first_period(controller: Controller, state: RobotState, window: ReferenceWindow) -> float:
     start = time.perf_counter()
     controller.step(state, window)
     return time.perf_counter() - start
@@ -397,8 +420,12 @@ def measure_changes(config: Config, scenario: Scenario, repeats: int) -> dict[st
         cfg = with_overrides(config, [f"controller.solver={solver}"])
         current = Controller(cfg)
         window = scenario.path.window(0.0, cfg.controller.horizon, cfg.controller.period)
-        samples: dict[str, list[float]] = {"rebuild": [], "rebuild_first_period": [],
-                                           "retuned": [], "retuned_first_period": []}
+        samples: dict[str, list[float]] = {
+            "rebuild": [],
+            "rebuild_first_period": [],
+            "retuned": [],
+            "retuned_first_period": [],
+        }
         for i in range(repeats):
             # A new weight each time (like a slider): alpha3 from 1 to about 10.
             new = with_overrides(cfg, [f"weights.alpha3={1.0 + 9.0 * (i + 1) / repeats}"])
@@ -420,8 +447,10 @@ def measure_changes(config: Config, scenario: Scenario, repeats: int) -> dict[st
                 built = time.perf_counter() - start
                 alone.append(built)
                 first.append(built + _first_period(ctrl, state, w))
-            per_n[str(N)] = {"build": float(np.median(alone)) * 1e3,
-                             "build_first_period": float(np.median(first)) * 1e3}
+            per_n[str(N)] = {
+                "build": float(np.median(alone)) * 1e3,
+                "build_first_period": float(np.median(first)) * 1e3,
+            }
         horizon[solver] = per_n
     return {"weight_change_ms": weights, "horizon_change_ms": horizon}
 
@@ -433,14 +462,21 @@ def measure_changes_single_thread(repeats: int) -> dict[str, Any] | str:
     busy cores they wait for each other, so a rebuild can take 100x longer than single
     threaded. The variable must be set before numpy is imported: hence the subprocess.
     """
-    code = ("import json, sys; from pepper_mpc.bench import SCENARIO, measure_changes; "
-            "from pepper_mpc.config import default_config; "
-            "from pepper_mpc.reference import Scenario; "
-            "print(json.dumps(measure_changes(default_config(), Scenario.named(SCENARIO), "
-            "int(sys.argv[1]))))")
+    code = (
+        "import json, sys; from pepper_mpc.bench import SCENARIO, measure_changes; "
+        "from pepper_mpc.config import default_config; "
+        "from pepper_mpc.reference import Scenario; "
+        "print(json.dumps(measure_changes(default_config(), Scenario.named(SCENARIO), "
+        "int(sys.argv[1]))))"
+    )
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    done = subprocess.run([sys.executable, "-c", code, str(repeats)], capture_output=True,
-                          text=True, timeout=600, env=env)
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(repeats)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     if done.returncode != 0:
         return f"failed: {done.stderr.strip().splitlines()[-1:]}"
     return json.loads(done.stdout)
@@ -448,13 +484,16 @@ def measure_changes_single_thread(repeats: int) -> dict[str, Any] | str:
 
 def measure_import(repeats: int) -> dict[str, Any]:
     """``import pepper_mpc`` in fresh interpreters (s), and whether it pulls in viser."""
-    code = ("import sys, time; t = time.perf_counter(); import pepper_mpc; "
-            "print(time.perf_counter() - t, 'viser' in sys.modules)")
+    code = (
+        "import sys, time; t = time.perf_counter(); import pepper_mpc; "
+        "print(time.perf_counter() - t, 'viser' in sys.modules)"
+    )
     samples = []
     viser = False
     for _ in range(repeats):
-        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              check=True, timeout=120)
+        done = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+        )
         seconds, pulled = done.stdout.split()
         samples.append(float(seconds))
         viser = viser or pulled == "True"
@@ -479,16 +518,17 @@ def targets(result: dict[str, Any]) -> list[dict[str, Any]]:
         "daqp_p99_us": v.get("daqp", {}).get("total_us", {}).get("p99"),
         "piqp_median_us": v["piqp"]["total_us"]["median"],
         "piqp_noshortcut_median_us": v["piqp_noshortcut"]["total_us"]["median"],
-        "best_speedup": max(e["speedup_vs_baseline"] for k, e in v.items()
-                            if e["same_problem"] and k != "baseline"),
+        "best_speedup": max(
+            e["speedup_vs_baseline"] for k, e in v.items() if e["same_problem"] and k != "baseline"
+        ),
         "import_s": result["import"]["median"],
     }
     tp = result["throughput"]
     for kind in ("kinematic", "dynamic"):
         entry = tp.get(kind)
         values[f"{kind}_daqp_periods_per_s"] = (
-            entry["daqp"]["periods_per_s"] if isinstance(entry, dict) and "daqp" in entry
-            else None)
+            entry["daqp"]["periods_per_s"] if isinstance(entry, dict) and "daqp" in entry else None
+        )
     changes = result["changes"]
     daqp_w = changes["weight_change_ms"].get("daqp")
     values["weight_change_ms"] = daqp_w["retuned_first_period"] if daqp_w else None
@@ -498,13 +538,23 @@ def targets(result: dict[str, Any]) -> list[dict[str, Any]]:
     for key, text, unit, limit, kind in TARGETS:
         value = values.get(key)
         met = None if value is None else (value <= limit if kind == "max" else value >= limit)
-        out.append({"key": key, "target": text, "unit": unit, "limit": limit,
-                    "kind": kind, "value": value, "met": met})
+        out.append(
+            {
+                "key": key,
+                "target": text,
+                "unit": unit,
+                "limit": limit,
+                "kind": kind,
+                "value": value,
+                "met": met,
+            }
+        )
     return out
 
 
-def measure(quick: bool = False, config: Config | None = None,
-            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def measure(
+    quick: bool = False, config: Config | None = None, progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Every measurement of the bench; the JSON written by ``--json``."""
     plan = Effort.of(quick)
     config = config or default_config()
@@ -514,11 +564,16 @@ def measure(quick: bool = False, config: Config | None = None,
     load_start = os.getloadavg()
     result: dict[str, Any] = {
         "meta": {
-            "scenario": SCENARIO, "plant": "kinematic", "quick": quick,
-            "horizon": config.controller.horizon, "period_s": config.controller.period,
+            "scenario": SCENARIO,
+            "plant": "kinematic",
+            "quick": quick,
+            "horizon": config.controller.horizon,
+            "period_s": config.controller.period,
             "periods_per_round": int(round(scenario.duration / config.controller.period)) + 1,
-            "plan": dataclasses.asdict(plan), "versions": _versions(),
-            "cpu_count": os.cpu_count(), "machine": platform.machine(),
+            "plan": dataclasses.asdict(plan),
+            "versions": _versions(),
+            "cpu_count": os.cpu_count(),
+            "machine": platform.machine(),
             "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS", "unset"),
             "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
         },
@@ -536,13 +591,13 @@ def measure(quick: bool = False, config: Config | None = None,
     say("import")
     result["import"] = measure_import(plan.import_repeats)
     result["targets"] = targets(result)
-    result["meta"]["load_average"] = {"start": list(load_start),
-                                      "end": list(os.getloadavg())}
+    result["meta"]["load_average"] = {"start": list(load_start), "end": list(os.getloadavg())}
     result["meta"]["seconds"] = time.time() - started
     return result
 
 
 # ----------------------------------------------------------------------------- output
+
 
 def _fmt(value: float | None, digits: int = 0) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
@@ -582,37 +637,54 @@ def format_table(result: dict[str, Any]) -> str:
             f"| {_fmt(s['median'], 1)} / {_fmt(s['p99'], 1)} "
             f"| {_fmt(entry['cpu_us']['median'], 1)} "
             f"| {_fmt(entry['speedup_vs_baseline'], 1)} | {_fmt(entry['ratio_to_floor'], 1)} "
-            f"| {diff} |")
+            f"| {diff} |"
+        )
     worst = result["max_trajectory_diff"]
-    lines += ["", f"Largest base-trajectory difference between constrained variants: "
-              f"{_fmt_small(worst['m'])} m ({' vs '.join(worst['between'])})."]
+    lines += [
+        "",
+        f"Largest base-trajectory difference between constrained variants: "
+        f"{_fmt_small(worst['m'])} m ({' vs '.join(worst['between'])}).",
+    ]
     for entry in result["variants"].values():
         if "shortcut_periods_us" in entry:
             a, b = entry["shortcut_periods_us"], entry["solver_periods_us"]
-            lines.append(f"{entry['label']}: shortcut periods {_fmt(a['median'], 1)} / "
-                         f"{_fmt(a['p99'], 1)} us, solver periods {_fmt(b['median'], 1)} / "
-                         f"{_fmt(b['p99'], 1)} us (median / p99).")
+            lines.append(
+                f"{entry['label']}: shortcut periods {_fmt(a['median'], 1)} / "
+                f"{_fmt(a['p99'], 1)} us, solver periods {_fmt(b['median'], 1)} / "
+                f"{_fmt(b['p99'], 1)} us (median / p99)."
+            )
 
-    lines += ["", "| closed loop (runner) | solver | periods/s | real-time factor "
-              "| periods per CPU-second |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| closed loop (runner) | solver | periods/s | real-time factor | periods per CPU-second |",
+        "|---|---|---|---|---|",
+    ]
     for kind, entry in result["throughput"].items():
         if not isinstance(entry, dict):
             lines.append(f"| {kind} | - | {entry} | - | - |")
             continue
         for solver, e in entry.items():
-            lines.append(f"| {kind} | {solver} | {_fmt(e['periods_per_s'])} "
-                         f"| {_fmt(e['real_time_factor'])} | {_fmt(e['periods_per_cpu_s'])} |")
+            lines.append(
+                f"| {kind} | {solver} | {_fmt(e['periods_per_s'])} "
+                f"| {_fmt(e['real_time_factor'])} | {_fmt(e['periods_per_cpu_s'])} |"
+            )
 
     solvers = list(next(iter(result["horizons"].values())))
-    lines += ["", "| N | " + " | ".join(f"{s} median / p99 (us)" for s in solvers) + " |",
-              "|---|" + "---|" * len(solvers)]
+    lines += [
+        "",
+        "| N | " + " | ".join(f"{s} median / p99 (us)" for s in solvers) + " |",
+        "|---|" + "---|" * len(solvers),
+    ]
     for N, row in result["horizons"].items():
         cells = [f"{_fmt(row[s]['median'], 1)} / {_fmt(row[s]['p99'], 1)}" for s in solvers]
         lines.append(f"| {N} | " + " | ".join(cells) + " |")
 
-    lines += ["", "| change (ms, median) | solver | build | build + first period "
-              "| same, BLAS 1 thread: build | build + first period |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| change (ms, median) | solver | build | build + first period "
+        "| same, BLAS 1 thread: build | build + first period |",
+        "|---|---|---|---|---|---|",
+    ]
     ch, single = result["changes"], result["changes_blas_1_thread"]
 
     def other(group: str, solver: str, *keys: str) -> str:
@@ -624,27 +696,40 @@ def format_table(result: dict[str, Any]) -> str:
         return f"| {_fmt(e[keys[-1]], 2)} | {_fmt(e[keys[-1] + '_first_period'], 2)} |"
 
     for solver, e in ch["weight_change_ms"].items():
-        lines.append(f"| weights: Controller(config) | {solver} | {_fmt(e['rebuild'], 2)} "
-                     f"| {_fmt(e['rebuild_first_period'], 2)} "
-                     + other("weight_change_ms", solver, "rebuild"))
-        lines.append(f"| weights: Controller.retuned | {solver} | {_fmt(e['retuned'], 2)} "
-                     f"| {_fmt(e['retuned_first_period'], 2)} "
-                     + other("weight_change_ms", solver, "retuned"))
+        lines.append(
+            f"| weights: Controller(config) | {solver} | {_fmt(e['rebuild'], 2)} "
+            f"| {_fmt(e['rebuild_first_period'], 2)} "
+            + other("weight_change_ms", solver, "rebuild")
+        )
+        lines.append(
+            f"| weights: Controller.retuned | {solver} | {_fmt(e['retuned'], 2)} "
+            f"| {_fmt(e['retuned_first_period'], 2)} "
+            + other("weight_change_ms", solver, "retuned")
+        )
     for solver, per_n in ch["horizon_change_ms"].items():
         for N, e in per_n.items():
-            lines.append(f"| horizon 20 -> {N} | {solver} | {_fmt(e['build'], 2)} "
-                         f"| {_fmt(e['build_first_period'], 2)} "
-                         + other("horizon_change_ms", solver, N, "build"))
+            lines.append(
+                f"| horizon 20 -> {N} | {solver} | {_fmt(e['build'], 2)} "
+                f"| {_fmt(e['build_first_period'], 2)} "
+                + other("horizon_change_ms", solver, N, "build")
+            )
     imp = result["import"]
-    lines += ["", f"import pepper_mpc: {imp['median']:.3f} s (median of "
-              f"{len(imp['samples'])} fresh interpreters; imports viser: {imp['imports_viser']})",
-              "", "| target | limit | measured | met |", "|---|---|---|---|"]
+    lines += [
+        "",
+        f"import pepper_mpc: {imp['median']:.3f} s (median of "
+        f"{len(imp['samples'])} fresh interpreters; imports viser: {imp['imports_viser']})",
+        "",
+        "| target | limit | measured | met |",
+        "|---|---|---|---|",
+    ]
     for t in result["targets"]:
         sign = "<=" if t["kind"] == "max" else ">="
         met = {True: "yes", False: "NO", None: "not measured"}[t["met"]]
         digits = 3 if t["unit"] == "s" else (2 if t["unit"] == "ms" else 1)
-        lines.append(f"| {t['target']} | {sign} {_fmt(t['limit'], digits)} {t['unit']} "
-                     f"| {_fmt(t['value'], digits)} | {met} |")
+        lines.append(
+            f"| {t['target']} | {sign} {_fmt(t['limit'], digits)} {t['unit']} "
+            f"| {_fmt(t['value'], digits)} | {met} |"
+        )
     return "\n".join(lines)
 
 
@@ -654,9 +739,11 @@ def _fmt_small(value: float) -> str:
 
 # ----------------------------------------------------------------------------- CLI
 
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--quick", action="store_true",
-                        help="a short run (CI): fewer rounds and repetitions")
+    parser.add_argument(
+        "--quick", action="store_true", help="a short run (CI): fewer rounds and repetitions"
+    )
     parser.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
 
 

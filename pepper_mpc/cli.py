@@ -48,15 +48,29 @@ def _duration(text: str) -> float:
 
 def _add_run(sub) -> None:
     p = sub.add_parser("run", help="run a scenario or a path headless, write CSV (and JSON)")
-    p.add_argument("--preset", required=True, metavar="NAME_OR_PATH",
-                   help="shipped preset name, or a file (has a / or ends in .yaml/.yml)")
+    p.add_argument(
+        "--preset",
+        required=True,
+        metavar="NAME_OR_PATH",
+        help="shipped preset name, or a file (has a / or ends in .yaml/.yml)",
+    )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", metavar="NAME", help="a named scenario")
     src.add_argument("--path", metavar="FILE", help="YAML/JSON with waypoints and speed")
-    p.add_argument("--duration", type=_duration, metavar="S",
-                   help="seconds (default: the scenario's, or path length / speed + 3 s)")
-    p.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="override a key by its dotted YAML path, e.g. weights.alpha3=5e4")
+    p.add_argument(
+        "--duration",
+        type=_duration,
+        metavar="S",
+        help="seconds (default: the scenario's, or path length / speed + 3 s)",
+    )
+    p.add_argument(
+        "--set",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a key by its dotted YAML path, e.g. weights.alpha3=5e4",
+    )
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV of one row a period")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON line")
 

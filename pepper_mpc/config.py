@@ -41,11 +41,19 @@ MAX_WAYPOINTS = 10_000
 _FLOAT_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
 
-def _f(default: Any, *, lo: float | None = None, hi: float | None = None,
-       lo_open: bool = False, unit: str = "", doc: str = "") -> Any:
+def _f(
+    default: Any,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    unit: str = "",
+    doc: str = "",
+) -> Any:
     """A dataclass field with range metadata (``lo``/``hi`` bounds, ``lo_open`` for > lo)."""
-    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open,
-                                            "unit": unit, "doc": doc})
+    return field(
+        default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit, "doc": doc}
+    )
 
 
 @dataclass(frozen=True)
@@ -56,8 +64,9 @@ class RobotConfig:
     base_height: float = _f(0.13, lo=0.0, lo_open=True, hi=10.0, unit="m", doc="l, height of b")
     body_mass: float = _f(13.5, lo=0.0, lo_open=True, hi=1e4, unit="kg", doc="m_c, upper body")
     body_height: float = _f(0.73, lo=0.0, lo_open=True, hi=10.0, unit="m", doc="h, height of c")
-    support_radius: float = _f(0.09, lo=0.001, hi=5.0, unit="m",
-                               doc="r, radius of D' (inradius of the wheel triangle D)")
+    support_radius: float = _f(
+        0.09, lo=0.001, hi=5.0, unit="m", doc="r, radius of D' (inradius of the wheel triangle D)"
+    )
     body_reach_x: float = _f(0.1, lo=0.0, lo_open=True, hi=5.0, unit="m", doc="k^x, half size of H")
     body_reach_y: float = _f(0.1, lo=0.0, lo_open=True, hi=5.0, unit="m", doc="k^y, half size of H")
     gravity: float = _f(9.81, lo=0.1, hi=100.0, unit="m/s^2", doc="g")
@@ -82,8 +91,13 @@ class WeightsConfig:
     alpha1: float = _f(10.0, lo=0.0, hi=1e12, doc="base velocity tracking O1")
     alpha2: float = _f(10.0, lo=0.0, hi=1e12, doc="base position tracking O2")
     alpha3: float = _f(1.0, lo=0.0, hi=1e12, doc="robustness O3 (CoP and body centring)")
-    alpha4: float = _f(1e-5, lo=0.0, lo_open=True, hi=1e12,
-                       doc="jerk smoothness O4; > 0 keeps the Hessian positive definite")
+    alpha4: float = _f(
+        1e-5,
+        lo=0.0,
+        lo_open=True,
+        hi=1e12,
+        doc="jerk smoothness O4; > 0 keeps the Hessian positive definite",
+    )
     zeta_f: float = _f(0.5, lo=0.0, hi=1.0, doc="share of CoP centring in O3")
 
 
@@ -120,23 +134,37 @@ class SimConfig:
     kind: Literal["kinematic", "dynamic"] = "kinematic"
     seed: int = _f(0, lo=0, hi=2**32 - 1, doc="seed of every random draw of the plant")
     dt: float = _f(0.005, lo=1e-4, hi=0.05, unit="s", doc="internal step of the dynamic plant")
-    wheel_lag: float = _f(0.02, lo=0.0, hi=2.0, unit="s",
-                          doc="time constant of the wheel velocity loop (0: none)")
-    wheel_tracking_error: float = _f(0.03, lo=0.0, hi=0.5,
-                                     doc="fraction of the commanded velocity the wheel loop "
-                                     "falls short of in steady state; seen by odometry")
-    wheel_acceleration_limit: float = _f(4.0, lo=0.0, hi=1000.0, unit="m/s^2",
-                                         doc="largest wheel acceleration (0: unlimited)")
-    body_stiffness: float = _f(12000.0, lo=0.0, hi=1e7, unit="N/m",
-                               doc="servo stiffness holding c on its command (0: rigid)")
+    wheel_lag: float = _f(
+        0.02, lo=0.0, hi=2.0, unit="s", doc="time constant of the wheel velocity loop (0: none)"
+    )
+    wheel_tracking_error: float = _f(
+        0.03,
+        lo=0.0,
+        hi=0.5,
+        doc="fraction of the commanded velocity the wheel loop "
+        "falls short of in steady state; seen by odometry",
+    )
+    wheel_acceleration_limit: float = _f(
+        4.0, lo=0.0, hi=1000.0, unit="m/s^2", doc="largest wheel acceleration (0: unlimited)"
+    )
+    body_stiffness: float = _f(
+        12000.0,
+        lo=0.0,
+        hi=1e7,
+        unit="N/m",
+        doc="servo stiffness holding c on its command (0: rigid)",
+    )
     body_damping: float = _f(560.0, lo=0.0, hi=1e6, unit="N s/m", doc="servo damping")
-    body_force_limit: float = _f(300.0, lo=0.0, hi=1e5, unit="N",
-                                 doc="largest servo force per axis (0: unlimited)")
+    body_force_limit: float = _f(
+        300.0, lo=0.0, hi=1e5, unit="N", doc="largest servo force per axis (0: unlimited)"
+    )
     slip: float = _f(0.02, lo=0.0, hi=0.5, doc="fraction of wheel velocity lost to slip")
-    slip_noise: float = _f(0.005, lo=0.0, hi=1.0, unit="m/s",
-                           doc="std of the random ground velocity added by slip")
-    encoder_noise: float = _f(0.0005, lo=0.0, hi=0.1, unit="m",
-                              doc="std of the noise on the measured body offset c - b")
+    slip_noise: float = _f(
+        0.005, lo=0.0, hi=1.0, unit="m/s", doc="std of the random ground velocity added by slip"
+    )
+    encoder_noise: float = _f(
+        0.0005, lo=0.0, hi=0.1, unit="m", doc="std of the noise on the measured body offset c - b"
+    )
 
 
 @dataclass(frozen=True)
@@ -170,6 +198,7 @@ SECTIONS: dict[str, type] = {
 
 
 # ----------------------------------------------------------------------------- coercion
+
 
 def parse_float(value: Any, key: str, source: str = "") -> float:
     """A finite float from a YAML value: int, float, or a string spelling a number."""
@@ -261,13 +290,17 @@ def _build_section(cls: type, data: Any, prefix: str, source: str) -> Any:
 def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
     """Validate a path mapping ``{waypoints: [[x, y], ...], speed: v, closed: bool}``."""
     if not isinstance(data, dict):
-        raise ConfigError(f"expected a mapping with waypoints and speed, got {_describe(data)}",
-                          prefix, source)
+        raise ConfigError(
+            f"expected a mapping with waypoints and speed, got {_describe(data)}", prefix, source
+        )
     allowed = {"waypoints", "speed", "closed"}
     for name in data:
         if name not in allowed:
-            raise ConfigError(f"unknown key (known: {', '.join(sorted(allowed))})",
-                              f"{prefix}.{name}" if prefix else str(name), source)
+            raise ConfigError(
+                f"unknown key (known: {', '.join(sorted(allowed))})",
+                f"{prefix}.{name}" if prefix else str(name),
+                source,
+            )
     key = f"{prefix}.waypoints" if prefix else "waypoints"
     raw = data.get("waypoints")
     if not isinstance(raw, list) or not raw:
@@ -277,8 +310,9 @@ def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
     points = []
     for i, point in enumerate(raw):
         if not isinstance(point, (list, tuple)) or len(point) != 2:
-            raise ConfigError(f"waypoint {i} must be a pair [x, y], got {_describe(point)}",
-                              key, source)
+            raise ConfigError(
+                f"waypoint {i} must be a pair [x, y], got {_describe(point)}", key, source
+            )
         xy = tuple(parse_float(v, f"{key}[{i}]", source) for v in point)
         if max(abs(xy[0]), abs(xy[1])) > 1e4:
             raise ConfigError(f"waypoint {i} is more than 10 km away", key, source)
@@ -291,8 +325,11 @@ def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
     _check_range(speed, fields["speed"].metadata, speed_key, source, "m/s")
     closed = data.get("closed", False)
     if not isinstance(closed, bool):
-        raise ConfigError(f"expected true or false, got {_describe(closed)}",
-                          f"{prefix}.closed" if prefix else "closed", source)
+        raise ConfigError(
+            f"expected true or false, got {_describe(closed)}",
+            f"{prefix}.closed" if prefix else "closed",
+            source,
+        )
     return PathConfig(waypoints=tuple(points), speed=speed, closed=closed)
 
 
@@ -305,8 +342,9 @@ def config_from_dict(data: Any, source: str = "", base: Config | None = None) ->
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"a preset must be a mapping of sections, got {_describe(data)}",
-                          "", source)
+        raise ConfigError(
+            f"a preset must be a mapping of sections, got {_describe(data)}", "", source
+        )
     known = list(SECTIONS) + ["path"]
     for name in data:
         if not isinstance(name, str) or name not in known:
@@ -317,8 +355,9 @@ def config_from_dict(data: Any, source: str = "", base: Config | None = None) ->
             merged = dataclasses.asdict(getattr(base, name))
             section = data[name]
             if section is not None and not isinstance(section, dict):
-                raise ConfigError(f"expected a mapping of keys, got {_describe(section)}",
-                                  name, source)
+                raise ConfigError(
+                    f"expected a mapping of keys, got {_describe(section)}", name, source
+                )
             merged.update(section or {})
             changes[name] = _build_section(cls, merged, name, source)
     if "path" in data:
@@ -341,6 +380,7 @@ def config_to_dict(config: Config) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- YAML
+
 
 def safe_yaml_load(text: str | bytes, source: str = "") -> Any:
     """``yaml.safe_load`` with every parser error turned into a :class:`ConfigError`."""
@@ -385,8 +425,13 @@ def load_config(path: str | Path) -> Config:
 
 def dump_config(config: Config, header: str = "") -> str:
     """YAML text of a configuration; deterministic, and ``load_config_text`` inverts it."""
-    body = yaml.safe_dump(config_to_dict(config), sort_keys=False, default_flow_style=None,
-                          allow_unicode=True, width=100)
+    body = yaml.safe_dump(
+        config_to_dict(config),
+        sort_keys=False,
+        default_flow_style=None,
+        allow_unicode=True,
+        width=100,
+    )
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
     return ("\n".join(lines) + "\n" if lines else "") + body
 
@@ -408,7 +453,8 @@ def with_overrides(config: Config, assignments: list[str], source: str = "--set"
         if len(parts) != 2 or parts[0] not in SECTIONS or not parts[1]:
             raise ConfigError(
                 f"unknown key (expected SECTION.KEY with SECTION one of {', '.join(SECTIONS)})",
-                key, source,
+                key,
+                source,
             )
         value = safe_yaml_load(raw, source) if raw.strip() else None
         if value is None:
@@ -418,6 +464,7 @@ def with_overrides(config: Config, assignments: list[str], source: str = "--set"
 
 
 # ----------------------------------------------------------------------------- presets
+
 
 def configs_dir() -> Path:
     """The folder of shipped presets (``configs/`` at the top of the source tree)."""
@@ -438,8 +485,11 @@ def default_config() -> Config:
     global _DEFAULT
     if _DEFAULT is None:
         path = configs_dir() / "default.yaml"
-        _DEFAULT = config_from_dict(safe_yaml_load(path.read_bytes(), str(path)),
-                                    str(path), base=Config()) if path.exists() else Config()
+        _DEFAULT = (
+            config_from_dict(safe_yaml_load(path.read_bytes(), str(path)), str(path), base=Config())
+            if path.exists()
+            else Config()
+        )
     return _DEFAULT
 
 

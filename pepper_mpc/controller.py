@@ -120,8 +120,9 @@ class Controller:
             ``Plan.solve_time`` minus it is the shortcut check and the solve.
     """
 
-    def __init__(self, config: Config, shortcut: bool = True,
-                 problem: MPCProblem | None = None) -> None:
+    def __init__(
+        self, config: Config, shortcut: bool = True, problem: MPCProblem | None = None
+    ) -> None:
         self.config = config
         self.shortcut = shortcut
         if problem is not None and problem.config != config:
@@ -165,8 +166,11 @@ class Controller:
         if self._prediction_inputs is not None:
             base, body, base_jerk, body_jerk, yaw, yaw_rate, T = self._prediction_inputs
             self._predicted_state = RobotState(
-                base=integrate(base, base_jerk, T), body=integrate(body, body_jerk, T),
-                yaw=yaw, yaw_rate=yaw_rate)
+                base=integrate(base, base_jerk, T),
+                body=integrate(body, body_jerk, T),
+                yaw=yaw,
+                yaw_rate=yaw_rate,
+            )
             self._prediction_inputs = None
         return self._predicted_state
 
@@ -219,8 +223,14 @@ class Controller:
         else:
             desired = np.full(p.N, self._reference_yaw)
         if desired is not None:
-            yaw, yaw_acc = plan_yaw(state.yaw, state.yaw_rate, desired, T,
-                                    cfg.limits.yaw_rate, cfg.limits.yaw_acceleration)
+            yaw, yaw_acc = plan_yaw(
+                state.yaw,
+                state.yaw_rate,
+                desired,
+                T,
+                cfg.limits.yaw_rate,
+                cfg.limits.yaw_acceleration,
+            )
         vector_map = None
         if cfg.controller.yaw == "follow_path" and p.two_mass:
             # H turns with the base: its rows use the planned yaw at each sample.
@@ -236,9 +246,15 @@ class Controller:
         elapsed = time.perf_counter() - start
 
         base_jerk, body_jerk = p.first_jerks(x)
-        command = Command(duration=T, base_start=state.base, body_start=state.body,
-                          base_jerk=base_jerk, body_jerk=body_jerk, yaw_rate=state.yaw_rate,
-                          yaw_acceleration=float(yaw_acc[0]))
+        command = Command(
+            duration=T,
+            base_start=state.base,
+            body_start=state.body,
+            base_jerk=base_jerk,
+            body_jerk=body_jerk,
+            yaw_rate=state.yaw_rate,
+            yaw_acceleration=float(yaw_acc[0]),
+        )
         # Open loop feeds back its own prediction of the next state. Closed loop only needs
         # it if a retuned open-loop controller takes the run over (continue_from): there it
         # is kept as its inputs (copied) and integrated when first read (_predicted),
@@ -247,15 +263,25 @@ class Controller:
         if cfg.controller.loop == "open":
             self._predicted = RobotState(
                 base=integrate(state.base, base_jerk, T),
-                body=integrate(state.body, body_jerk, T), yaw=yaw_next, yaw_rate=rate_next)
+                body=integrate(state.body, body_jerk, T),
+                yaw=yaw_next,
+                yaw_rate=rate_next,
+            )
         else:
-            self._prediction_inputs = (state.base.copy(), state.body.copy(), base_jerk,
-                                       body_jerk, yaw_next, rate_next, T)
-        return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw,
-                    p)
+            self._prediction_inputs = (
+                state.base.copy(),
+                state.body.copy(),
+                base_jerk,
+                body_jerk,
+                yaw_next,
+                rate_next,
+                T,
+            )
+        return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw, p)
 
-    def _solve(self, theta: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-               usable: bool) -> tuple[np.ndarray, str, str, int]:
+    def _solve(
+        self, theta: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, usable: bool
+    ) -> tuple[np.ndarray, str, str, int]:
         """(x, status, solver_status, iterations), never a non-finite x."""
         n = self.problem.size
         if not usable:
@@ -276,11 +302,9 @@ class Controller:
             return x_u, "fallback_unconstrained", solver_status, result.iterations
         return np.zeros(n), "hold", solver_status, result.iterations
 
-    def _feasible(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  tol: float = 1e-9) -> bool:
+    def _feasible(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = 1e-9) -> bool:
         v = self._constraints @ x
         # Every row within [lo - tol, hi + tol] (NaN fails): count_nonzero is the cheapest
         # numpy reduction (np.all / ndarray.all go through a Python wrapper), same test.
         m = v.shape[0]
-        return (np.count_nonzero(v >= lo - tol) == m
-                and np.count_nonzero(v <= hi + tol) == m)
+        return np.count_nonzero(v >= lo - tol) == m and np.count_nonzero(v <= hi + tol) == m

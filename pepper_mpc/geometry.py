@@ -76,8 +76,9 @@ def triangle_edge_normals(yaw: float) -> np.ndarray:
     return np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
 
-def support_margin(point: np.ndarray, center: np.ndarray, yaw: float | np.ndarray,
-                   r: float) -> np.ndarray:
+def support_margin(
+    point: np.ndarray, center: np.ndarray, yaw: float | np.ndarray, r: float
+) -> np.ndarray:
     """Signed distance (m) from ``point`` to the boundary of D: positive inside.
 
     Inside, it is the distance to the nearest edge; outside, minus the Euclidean distance to
@@ -95,8 +96,14 @@ def support_margin(point: np.ndarray, center: np.ndarray, yaw: float | np.ndarra
     edge = r - local @ normals.T  # distance inside each edge's half plane
     inside = edge.min(axis=-1)
     # Outside: distance to the nearest point of the triangle.
-    verts = 2.0 * r * np.stack([np.cos(np.radians([-60.0, 60.0, 180.0])),
-                                np.sin(np.radians([-60.0, 60.0, 180.0]))], axis=1)
+    verts = (
+        2.0
+        * r
+        * np.stack(
+            [np.cos(np.radians([-60.0, 60.0, 180.0])), np.sin(np.radians([-60.0, 60.0, 180.0]))],
+            axis=1,
+        )
+    )
     best = np.full(local.shape[:-1], np.inf)
     for i in range(3):
         a, b = verts[i], verts[(i + 1) % 3]

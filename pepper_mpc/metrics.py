@@ -23,8 +23,9 @@ from .geometry import octagon_half_widths, support_margin
 
 # D's edge normals (3, 2) in the base frame, built as geometry.support_margin builds them
 # (and used transposed like there: the same matmul gives the same bits).
-_EDGE_NORMALS = np.stack([np.cos(np.radians([0.0, 120.0, 240.0])),
-                          np.sin(np.radians([0.0, 120.0, 240.0]))], axis=1)
+_EDGE_NORMALS = np.stack(
+    [np.cos(np.radians([0.0, 120.0, 240.0])), np.sin(np.radians([0.0, 120.0, 240.0]))], axis=1
+)
 
 
 def point_octagon_ratio(x: float, y: float, half: tuple[float, float, float, float]) -> float:
@@ -37,8 +38,7 @@ def point_octagon_ratio(x: float, y: float, half: tuple[float, float, float, flo
     return max(abs(x) / half[0], abs(y) / half[1], abs(x + y) / half[2], abs(x - y) / half[3])
 
 
-def point_support_margin(point: np.ndarray, center: np.ndarray, yaw: float, r: float
-                         ) -> float:
+def point_support_margin(point: np.ndarray, center: np.ndarray, yaw: float, r: float) -> float:
     """``geometry.support_margin`` of one point (2,) around ``center`` (2,), in m.
 
     The same value to the bit, about 10x cheaper: inside D (every period of a normal run)
@@ -87,8 +87,17 @@ class MetricsAccumulator:
         self._fell = False
         self._solve_us = array("d")  # 8 bytes a period: 100,000 periods is 0.8 MB
 
-    def add(self, ref: np.ndarray, base: np.ndarray, yaw: float, body: np.ndarray,
-            cop: np.ndarray, status: str, solve_us: float, fallen: bool) -> None:
+    def add(
+        self,
+        ref: np.ndarray,
+        base: np.ndarray,
+        yaw: float,
+        body: np.ndarray,
+        cop: np.ndarray,
+        status: str,
+        solve_us: float,
+        fallen: bool,
+    ) -> None:
         err = math.hypot(base[0] - ref[0], base[1] - ref[1])
         self.count += 1
         self._sq += err * err
@@ -97,8 +106,7 @@ class MetricsAccumulator:
         rel_x, rel_y = float(cop[0] - base[0]), float(cop[1] - base[1])
         self._max_ratio = max(self._max_ratio, point_octagon_ratio(rel_x, rel_y, self._half))
         self._min_margin = min(self._min_margin, point_support_margin(cop, base, yaw, self.r))
-        self._max_offset = max(self._max_offset,
-                               math.hypot(body[0] - base[0], body[1] - base[1]))
+        self._max_offset = max(self._max_offset, math.hypot(body[0] - base[0], body[1] - base[1]))
         self._failures += status in FAILURE_STATUSES
         self._fell = self._fell or bool(fallen)
         self._solve_us.append(solve_us)

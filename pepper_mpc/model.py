@@ -35,12 +35,18 @@ def integrate(state: np.ndarray, jerk: np.ndarray, tau: float) -> np.ndarray:
     return A @ state + np.outer(B, jerk)
 
 
-def cop(base: np.ndarray, base_acc: np.ndarray, body: np.ndarray, body_acc: np.ndarray,
-        robot: RobotConfig) -> np.ndarray:
+def cop(
+    base: np.ndarray,
+    base_acc: np.ndarray,
+    body: np.ndarray,
+    body_acc: np.ndarray,
+    robot: RobotConfig,
+) -> np.ndarray:
     """CoP of eq 4 from positions and accelerations of b and c, shapes (..., 2)."""
     g, mb, mc = robot.gravity, robot.base_mass, robot.body_mass
-    num = mb * (g * base - robot.base_height * base_acc) + mc * (g * body
-                                                                - robot.body_height * body_acc)
+    num = mb * (g * base - robot.base_height * base_acc) + mc * (
+        g * body - robot.body_height * body_acc
+    )
     return num / (robot.total_mass * g)
 
 
@@ -71,8 +77,12 @@ class RobotState:
         return dataclasses.replace(self, **changes)
 
     def is_finite(self) -> bool:
-        return bool(np.isfinite(self.base).all() and np.isfinite(self.body).all()
-                    and np.isfinite(self.yaw) and np.isfinite(self.yaw_rate))
+        return bool(
+            np.isfinite(self.base).all()
+            and np.isfinite(self.body).all()
+            and np.isfinite(self.yaw)
+            and np.isfinite(self.yaw_rate)
+        )
 
     def cop(self, robot: RobotConfig) -> np.ndarray:
         """CoP of eq 4 for this state (2,)."""

@@ -88,5 +88,4 @@ class CopPrediction:
         g, h = robot.gravity, robot.combined_height
         U_p = pred.U_pos - (h / g) * pred.U_acc
         S_p = pred.S_pos - (h / g) * pred.S_acc
-        return CopPrediction(U_pb=U_p, U_pc=np.zeros_like(U_p), S_pb=S_p,
-                             S_pc=np.zeros_like(S_p))
+        return CopPrediction(U_pb=U_p, U_pc=np.zeros_like(U_p), S_pb=S_p, S_pc=np.zeros_like(S_p))

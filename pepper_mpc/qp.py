@@ -103,8 +103,14 @@ class _Affine:
         self.E = np.zeros((N, pl.size))
 
 
-def _combine(a: _Affine, b: _Affine, sa: np.ndarray | float, sb: np.ndarray | float,
-             xl: VariableLayout, pl: ParameterLayout) -> _Affine:
+def _combine(
+    a: _Affine,
+    b: _Affine,
+    sa: np.ndarray | float,
+    sb: np.ndarray | float,
+    xl: VariableLayout,
+    pl: ParameterLayout,
+) -> _Affine:
     """Row-wise ``sa * a + sb * b`` (sa, sb scalars or (N,) arrays)."""
     out = _Affine(a.A.shape[0], xl, pl)
     sa = np.asarray(sa, dtype=float).reshape(-1, 1)
@@ -133,8 +139,11 @@ class MPCProblem:
         self.variables = xl = VariableLayout(N, self.two_mass)
         self.parameters = pl = ParameterLayout(N)
         pred = Prediction.build(N, T)
-        copm = (CopPrediction.build(pred, config.robot) if self.two_mass
-                else CopPrediction.build_one_mass(pred, config.robot))
+        copm = (
+            CopPrediction.build(pred, config.robot)
+            if self.two_mass
+            else CopPrediction.build_one_mass(pred, config.robot)
+        )
         self.prediction, self.cop_prediction = pred, copm
 
         # ---- affine expressions per axis (the whole model lives here) ----
@@ -148,7 +157,15 @@ class MPCProblem:
             return e
 
         base_pos, base_vel, base_acc, body_pos, cop_rel, body_rel, ref_p, ref_v = (
-            [], [], [], [], [], [], [], [])
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+        )
         for ax in (0, 1):
             bx, bs = xl.base(ax), pl.base(ax)  # base jerk block, base state in theta
             cx = xl.body(ax)  # the body jerk block (the base's in the 1-mass model)
@@ -160,15 +177,21 @@ class MPCProblem:
             body_pos.append(expr([(cx, U)], [(cs, S)]))
             # P - B = U_pc C''' + (U_pb - U) B''' + S_pc c0 + (S_pb - S) b0   (eqs 10, 22);
             # in the 1-mass model U_pc = S_pc = 0 and U_pb, S_pb are eq 5's.
-            cop_rel.append(expr([(bx, copm.U_pb - U), (cx, copm.U_pc)],
-                                [(bs, copm.S_pb - S), (cs, copm.S_pc)]))
+            cop_rel.append(
+                expr([(bx, copm.U_pb - U), (cx, copm.U_pc)], [(bs, copm.S_pb - S), (cs, copm.S_pc)])
+            )
             # C - B = U C''' - U B''' + S c0 - S b0 (eq 37); identically 0 in the 1-mass model.
-            body_rel.append(expr([(cx, U), (bx, -U)], [(cs, S), (bs, -S)]) if self.two_mass
-                            else expr())
+            body_rel.append(
+                expr([(cx, U), (bx, -U)], [(cs, S), (bs, -S)]) if self.two_mass else expr()
+            )
             ref_p.append(expr((), [(pl.ref_pos(ax), np.eye(N))]))
             ref_v.append(expr((), [(pl.ref_vel(ax), np.eye(N))]))
         self._base_pos, self._body_pos, self._cop_rel, self._body_rel = (
-            base_pos, body_pos, cop_rel, body_rel)
+            base_pos,
+            body_pos,
+            cop_rel,
+            body_rel,
+        )
 
         # ---- objectives: residuals (their weights are applied in _set_objective) ----
         exprs: list[_Affine] = []
@@ -189,13 +212,29 @@ class MPCProblem:
         for k, (nx, ny) in enumerate(OCTAGON_NORMALS):
             octagon.append((_combine(cop_rel[0], cop_rel[1], nx, ny, xl, pl), half[k]))
         groups.append(("cop", *self._rows(octagon)))
-        groups.append(("base_velocity", *self._rows(
-            [(base_vel[0], lim.base_velocity), (base_vel[1], lim.base_velocity)])))
-        groups.append(("base_acceleration", *self._rows(
-            [(base_acc[0], lim.base_acceleration), (base_acc[1], lim.base_acceleration)])))
+        groups.append(
+            (
+                "base_velocity",
+                *self._rows([(base_vel[0], lim.base_velocity), (base_vel[1], lim.base_velocity)]),
+            )
+        )
+        groups.append(
+            (
+                "base_acceleration",
+                *self._rows(
+                    [(base_acc[0], lim.base_acceleration), (base_acc[1], lim.base_acceleration)]
+                ),
+            )
+        )
         if self.two_mass:
-            groups.append(("body", *self._rows(
-                [(body_rel[0], robot.body_reach_x), (body_rel[1], robot.body_reach_y)])))
+            groups.append(
+                (
+                    "body",
+                    *self._rows(
+                        [(body_rel[0], robot.body_reach_x), (body_rel[1], robot.body_reach_y)]
+                    ),
+                )
+            )
         V = np.vstack([g[1][0] for g in groups])
         F = np.vstack([g[1][1] for g in groups])
         bound = np.concatenate([g[2] for g in groups])
@@ -210,8 +249,13 @@ class MPCProblem:
         self._bound = bound * self.row_scale
         self._neg_bound = -self._bound  # lo = -bound - shift, negated once
         self._bound_map = F * self.row_scale[:, None]
-        for a in (self.constraint_matrix, self._bound, self._neg_bound, self._bound_map,
-                  self.row_scale):
+        for a in (
+            self.constraint_matrix,
+            self._bound,
+            self._neg_bound,
+            self._bound_map,
+            self.row_scale,
+        ):
             a.flags.writeable = False
         self._set_objective(config.weights)
         # Per-period constants: the size of X and the indices of the first jerks.
@@ -265,14 +309,18 @@ class MPCProblem:
         """Whether ``config`` gives this problem's constraints and prediction (everything
         but the weights): same robot, limits, horizon, period and model."""
         a, b = self.config, config
-        return (a.robot == b.robot and a.limits == b.limits
-                and a.controller.horizon == b.controller.horizon
-                and a.controller.period == b.controller.period
-                and a.controller.model == b.controller.model)
+        return (
+            a.robot == b.robot
+            and a.limits == b.limits
+            and a.controller.horizon == b.controller.horizon
+            and a.controller.period == b.controller.period
+            and a.controller.model == b.controller.model
+        )
 
     @staticmethod
-    def _rows(items: list[tuple[_Affine, float]]) -> tuple[tuple[np.ndarray, np.ndarray],
-                                                           np.ndarray]:
+    def _rows(
+        items: list[tuple[_Affine, float]],
+    ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         A = np.vstack([e.A for e, _ in items])
         E = np.vstack([e.E for e, _ in items])
         bound = np.concatenate([np.full(e.A.shape[0], b) for e, b in items])
@@ -288,14 +336,17 @@ class MPCProblem:
     def rows(self) -> int:
         return self.constraint_matrix.shape[0]
 
-    def theta(self, base0: np.ndarray, body0: np.ndarray, ref_pos: np.ndarray,
-              ref_vel: np.ndarray) -> np.ndarray:
+    def theta(
+        self, base0: np.ndarray, body0: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray
+    ) -> np.ndarray:
         """Parameter vector from states (3, 2) and the reference over the horizon (N, 2)."""
-        return np.concatenate([base0.T.ravel(), body0.T.ravel(), ref_pos.T.ravel(),
-                               ref_vel.T.ravel()])
+        return np.concatenate(
+            [base0.T.ravel(), body0.T.ravel(), ref_pos.T.ravel(), ref_vel.T.ravel()]
+        )
 
-    def vectors(self, theta: np.ndarray, vector_map: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def vectors(
+        self, theta: np.ndarray, vector_map: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Linear term ``g`` (n,) and bounds ``lo, hi`` (m,) for this period.
 
         ``vector_map`` is the one :meth:`turned` returns in ``follow_path`` yaw mode.
@@ -325,7 +376,7 @@ class MPCProblem:
         V[rows] = np.vstack([along.A, across.A]) * scale
         vector_map = np.array(self._vector_map)
         n = self.size
-        vector_map[n + rows.start:n + rows.stop] = np.vstack([along.E, across.E]) * scale
+        vector_map[n + rows.start : n + rows.stop] = np.vstack([along.E, across.E]) * scale
         return V, vector_map
 
     # ------------------------------------------------------------------ evaluation
@@ -352,8 +403,10 @@ class MPCProblem:
 
     def horizon(self, x: np.ndarray, theta: np.ndarray) -> dict[str, np.ndarray]:
         """Predicted base, body and CoP positions (N, 2) from a solution ``x``."""
+
         def ev(exprs: list[_Affine]) -> np.ndarray:
             return np.stack([e.A @ x + e.E @ theta for e in exprs], axis=1)
+
         base = ev(self._base_pos)
         return {"base": base, "body": ev(self._body_pos), "cop": base + ev(self._cop_rel)}
 

@@ -46,8 +46,7 @@ class ReferenceWindow:
 class Path:
     """A polyline traversed at constant speed. Immutable once built."""
 
-    def __init__(self, waypoints: np.ndarray | list, speed: float, closed: bool = False
-                 ) -> None:
+    def __init__(self, waypoints: np.ndarray | list, speed: float, closed: bool = False) -> None:
         pts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
         if pts.shape[0] == 0:
             raise ConfigError("a path needs at least one waypoint", "waypoints")
@@ -76,8 +75,11 @@ class Path:
         return Path(np.array(path.waypoints, dtype=float), path.speed, path.closed)
 
     def to_config(self) -> PathConfig:
-        return PathConfig(waypoints=tuple((float(x), float(y)) for x, y in self.waypoints),
-                          speed=self.speed, closed=self.closed)
+        return PathConfig(
+            waypoints=tuple((float(x), float(y)) for x, y in self.waypoints),
+            speed=self.speed,
+            closed=self.closed,
+        )
 
     def with_speed(self, speed: float) -> Path:
         return Path(self.waypoints, speed, self.closed)
@@ -212,13 +214,19 @@ class Scenario:
         if "duration" in extra:
             duration = parse_float(extra["duration"], "duration", source)
             if not 0.0 < duration <= 24 * 3600:
-                raise ConfigError(f"must be > 0 s and at most a day, got {duration}",
-                                  "duration", source)
+                raise ConfigError(
+                    f"must be > 0 s and at most a day, got {duration}", "duration", source
+                )
         pushes = parse_pushes(extra.get("pushes", []), source)
         if duration is None:
             duration = default_duration(path)
-        return Scenario(name=name, path=path, duration=duration, pushes=pushes,
-                        description=f"path from {source}" if source else "path")
+        return Scenario(
+            name=name,
+            path=path,
+            duration=duration,
+            pushes=pushes,
+            description=f"path from {source}" if source else "path",
+        )
 
 
 def default_duration(path: Path) -> float:
@@ -251,10 +259,15 @@ def parse_pushes(raw: Any, source: str = "") -> tuple[Push, ...]:
 
 # ----------------------------------------------------------------------------- scenarios
 
+
 def _sharp_turn() -> Scenario:
     path = Path([[0.0, 0.0], [2.0, 0.0], [2.0, 2.5]], speed=0.6)
-    return Scenario("sharp_turn", path, 9.0,
-                    description="2 m straight, then a sharp 90-degree left turn (Figs. 5-8)")
+    return Scenario(
+        "sharp_turn",
+        path,
+        9.0,
+        description="2 m straight, then a sharp 90-degree left turn (Figs. 5-8)",
+    )
 
 
 def arc_polyline(pieces: list[tuple[float, float]], step: float = 0.05) -> np.ndarray:
@@ -275,25 +288,45 @@ def arc_polyline(pieces: list[tuple[float, float]], step: float = 0.05) -> np.nd
 def _complex() -> Scenario:
     # Like Fig. 9: curves of both directions, radius 0.7 m at 1 m/s (1.4 m/s^2 lateral).
     R = 0.7
-    pieces = [(1.0, 0.0), (math.pi / 2 * R, 1 / R), (0.5, 0.0), (math.pi * R, -1 / R),
-              (0.5, 0.0), (0.75 * math.pi * R, 1 / R), (1.0, 0.0)]
+    pieces = [
+        (1.0, 0.0),
+        (math.pi / 2 * R, 1 / R),
+        (0.5, 0.0),
+        (math.pi * R, -1 / R),
+        (0.5, 0.0),
+        (0.75 * math.pi * R, 1 / R),
+        (1.0, 0.0),
+    ]
     path = Path(arc_polyline(pieces), speed=1.0)
-    return Scenario("complex", path, round(path.nominal_duration() + 3.0, 1),
-                    description="curves to the left and right, radius 0.7 m at 1 m/s (Fig. 9)")
+    return Scenario(
+        "complex",
+        path,
+        round(path.nominal_duration() + 3.0, 1),
+        description="curves to the left and right, radius 0.7 m at 1 m/s (Fig. 9)",
+    )
 
 
 def _high_speed() -> Scenario:
     path = Path([[0.0, 0.0], [3.0, 0.0], [3.0, 2.5], [6.0, 2.5], [6.0, 0.0]], speed=1.3)
-    return Scenario("high_speed", path, round(path.nominal_duration() + 3.0, 1),
-                    description="sharp 90-degree turns at 1.3 m/s, near Pepper's 1.4 m/s")
+    return Scenario(
+        "high_speed",
+        path,
+        round(path.nominal_duration() + 3.0, 1),
+        description="sharp 90-degree turns at 1.3 m/s, near Pepper's 1.4 m/s",
+    )
 
 
 def _push() -> Scenario:
     path = Path([[0.0, 0.0], [5.0, 0.0]], speed=0.5)
     pushes = (Push(3.0, 0.2, (0.0, 60.0)), Push(6.0, 0.2, (-60.0, 0.0)))
-    return Scenario("push", path, 12.0, pushes,
-                    description="a straight run at 0.5 m/s, pushed sideways at 3 s and "
-                    "backwards at 6 s (60 N for 0.2 s on the upper body)")
+    return Scenario(
+        "push",
+        path,
+        12.0,
+        pushes,
+        description="a straight run at 0.5 m/s, pushed sideways at 3 s and "
+        "backwards at 6 s (60 N for 0.2 s on the upper body)",
+    )
 
 
 SCENARIOS = {

@@ -94,11 +94,13 @@ TURN_WINDOW = 1.5
 #: zeta_f of the diagnostic alpha_3 sweep (pure CoP centring), next to the presets' 0.5.
 DIAGNOSTIC_ZETA = 1.0
 
-DYNAMIC_MISSING = ("not run: the dynamic simulator (pepper_mpc/sim/dynamic.py) is not "
-                   "available in this tree")
+DYNAMIC_MISSING = (
+    "not run: the dynamic simulator (pepper_mpc/sim/dynamic.py) is not available in this tree"
+)
 
 
 # ----------------------------------------------------------------------------- specs
+
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -195,96 +197,230 @@ def experiments(quick: bool = False) -> list[Experiment]:
     zeta_duration = 2.0 if quick else ZETA_DURATION
     return [
         Experiment(
-            "fig5", "Fig. 5", "Closed loop, 2-mass model, weight set 1, sharp 90-degree turn",
+            "fig5",
+            "Fig. 5",
+            "Closed loop, 2-mass model, weight set 1, sharp 90-degree turn",
             "the base starts turning before the corner, the upper body leans toward the inside "
             "of the turn, the CoP stays inside D'', safely away from its boundary",
             (RunSpec("fig5", "2-mass, set 1", "paper_set1", "sharp_turn", duration=sharp),),
-            "fig5.png"),
+            "fig5.png",
+        ),
         Experiment(
-            "fig6", "Fig. 6", "Closed loop, 2-mass model, weight set 2 (alpha_3 = 5e4)",
-            "the CoP is kept even closer to the centre, at the expense of a larger tracking "
-            "error",
+            "fig6",
+            "Fig. 6",
+            "Closed loop, 2-mass model, weight set 2 (alpha_3 = 5e4)",
+            "the CoP is kept even closer to the centre, at the expense of a larger tracking error",
             (RunSpec("fig6", "2-mass, set 2", "paper_set2", "sharp_turn", duration=sharp),),
-            "fig6.png"),
+            "fig6.png",
+        ),
         Experiment(
-            "fig7", "Fig. 7", "Closed loop, 1-mass model, weight set 1",
+            "fig7",
+            "Fig. 7",
+            "Closed loop, 1-mass model, weight set 1",
             "the base still tracks the reference but the upper body no longer helps, so the "
             "CoP goes closer to the boundary of the support polygon",
             (RunSpec("fig7", "1-mass, set 1", "paper_one_mass", "sharp_turn", duration=sharp),),
-            "fig7.png"),
+            "fig7.png",
+        ),
         Experiment(
-            "fig8", "Fig. 8", "Open loop, 2-mass model, weight set 1, on the dynamic simulator",
+            "fig8",
+            "Fig. 8",
+            "Open loop, 2-mass model, weight set 1, on the dynamic simulator",
             "without feedback the robot is still driven correctly but drifts from the "
             "reference; its motion is slightly less smooth (on the robot)",
-            (RunSpec("fig8_open", "open loop (dynamic plant)", "paper_open_loop",
-                     "sharp_turn", duration=sharp),
-             RunSpec("fig8_closed", "closed loop (dynamic plant)", "paper_set1", "sharp_turn",
-                     dyn, duration=sharp)),
-            "fig8.png"),
+            (
+                RunSpec(
+                    "fig8_open",
+                    "open loop (dynamic plant)",
+                    "paper_open_loop",
+                    "sharp_turn",
+                    duration=sharp,
+                ),
+                RunSpec(
+                    "fig8_closed",
+                    "closed loop (dynamic plant)",
+                    "paper_set1",
+                    "sharp_turn",
+                    dyn,
+                    duration=sharp,
+                ),
+            ),
+            "fig8.png",
+        ),
         Experiment(
-            "fig9", "Fig. 9", "Closed loop, 2-mass model, weight set 1, a more complex path",
+            "fig9",
+            "Fig. 9",
+            "Closed loop, 2-mass model, weight set 1, a more complex path",
             "the upper body leans inside every curve and the CoP comes close to its bound in "
             "each turn",
-            (RunSpec("fig9", "2-mass, set 1", "paper_set1", "complex",
-                     duration=_quick_duration("complex", quick)),),
-            "fig9.png"),
+            (
+                RunSpec(
+                    "fig9",
+                    "2-mass, set 1",
+                    "paper_set1",
+                    "complex",
+                    duration=_quick_duration("complex", quick),
+                ),
+            ),
+            "fig9.png",
+        ),
         Experiment(
-            "zeta_sweep", "zeta_f sweep",
+            "zeta_sweep",
+            "zeta_f sweep",
             f"zeta_f from 0 to 1 with a large alpha_3 (= {LARGE_ALPHA3:g}), straight start "
             "of sharp_turn",
             "zeta_f = 0 keeps the upper body straight above the base; zeta_f near 1 behaves "
             "like an inverted pendulum: asked to go forward, the base first moves backwards",
-            tuple(RunSpec(f"zeta_{z:.2f}", f"zeta_f = {z:g}", "paper_set1", "sharp_turn",
-                          (f"weights.alpha3={LARGE_ALPHA3:g}", f"weights.zeta_f={z:g}"),
-                          duration=zeta_duration) for z in zetas),
-            "zeta_sweep.png"),
+            tuple(
+                RunSpec(
+                    f"zeta_{z:.2f}",
+                    f"zeta_f = {z:g}",
+                    "paper_set1",
+                    "sharp_turn",
+                    (f"weights.alpha3={LARGE_ALPHA3:g}", f"weights.zeta_f={z:g}"),
+                    duration=zeta_duration,
+                )
+                for z in zetas
+            ),
+            "zeta_sweep.png",
+        ),
         Experiment(
-            "high_speed", "High speed", "1-mass against 2-mass at 1.3 m/s with sharp turns",
+            "high_speed",
+            "High speed",
+            "1-mass against 2-mass at 1.3 m/s with sharp turns",
             "at high speed the 1-mass model quickly loses balance (on the real robot) while "
             "the 2-mass model keeps it",
-            (RunSpec("high_speed_2mass_dynamic", "2-mass, dynamic plant", "paper_set1",
-                     "high_speed", dyn, _quick_duration("high_speed", quick)),
-             RunSpec("high_speed_1mass_dynamic", "1-mass, dynamic plant", "paper_one_mass",
-                     "high_speed", dyn, _quick_duration("high_speed", quick)),
-             RunSpec("high_speed_2mass_realistic", "2-mass, realistic plant", "realistic",
-                     "high_speed", (), _quick_duration("high_speed", quick)),
-             RunSpec("high_speed_1mass_realistic", "1-mass, realistic plant", "realistic",
-                     "high_speed", ("controller.model=one_mass",),
-                     _quick_duration("high_speed", quick)),
-             RunSpec("high_speed_2mass_kinematic", "2-mass, kinematic plant", "paper_set1",
-                     "high_speed", (), _quick_duration("high_speed", quick)),
-             RunSpec("high_speed_1mass_kinematic", "1-mass, kinematic plant",
-                     "paper_one_mass", "high_speed", (), _quick_duration("high_speed", quick))),
-            "high_speed.png"),
+            (
+                RunSpec(
+                    "high_speed_2mass_dynamic",
+                    "2-mass, dynamic plant",
+                    "paper_set1",
+                    "high_speed",
+                    dyn,
+                    _quick_duration("high_speed", quick),
+                ),
+                RunSpec(
+                    "high_speed_1mass_dynamic",
+                    "1-mass, dynamic plant",
+                    "paper_one_mass",
+                    "high_speed",
+                    dyn,
+                    _quick_duration("high_speed", quick),
+                ),
+                RunSpec(
+                    "high_speed_2mass_realistic",
+                    "2-mass, realistic plant",
+                    "realistic",
+                    "high_speed",
+                    (),
+                    _quick_duration("high_speed", quick),
+                ),
+                RunSpec(
+                    "high_speed_1mass_realistic",
+                    "1-mass, realistic plant",
+                    "realistic",
+                    "high_speed",
+                    ("controller.model=one_mass",),
+                    _quick_duration("high_speed", quick),
+                ),
+                RunSpec(
+                    "high_speed_2mass_kinematic",
+                    "2-mass, kinematic plant",
+                    "paper_set1",
+                    "high_speed",
+                    (),
+                    _quick_duration("high_speed", quick),
+                ),
+                RunSpec(
+                    "high_speed_1mass_kinematic",
+                    "1-mass, kinematic plant",
+                    "paper_one_mass",
+                    "high_speed",
+                    (),
+                    _quick_duration("high_speed", quick),
+                ),
+            ),
+            "high_speed.png",
+        ),
         Experiment(
-            "push", "Push recovery", "pushes on the dynamic plant, closed against open loop",
+            "push",
+            "Push recovery",
+            "pushes on the dynamic plant, closed against open loop",
             "closed loop reacts to perturbations; open loop does not react",
-            (RunSpec("push_closed", "closed loop (dynamic plant)", "paper_set1", "push", dyn,
-                     _quick_duration("push", quick)),
-             RunSpec("push_open", "open loop (dynamic plant)", "paper_open_loop", "push", (),
-                     _quick_duration("push", quick)),
-             RunSpec("push_closed_unpushed", "closed loop, no pushes", "paper_set1", "push",
-                     dyn, _quick_duration("push", quick), no_pushes=True),
-             RunSpec("push_open_unpushed", "open loop, no pushes", "paper_open_loop", "push",
-                     (), _quick_duration("push", quick), no_pushes=True)),
-            "push.png"),
+            (
+                RunSpec(
+                    "push_closed",
+                    "closed loop (dynamic plant)",
+                    "paper_set1",
+                    "push",
+                    dyn,
+                    _quick_duration("push", quick),
+                ),
+                RunSpec(
+                    "push_open",
+                    "open loop (dynamic plant)",
+                    "paper_open_loop",
+                    "push",
+                    (),
+                    _quick_duration("push", quick),
+                ),
+                RunSpec(
+                    "push_closed_unpushed",
+                    "closed loop, no pushes",
+                    "paper_set1",
+                    "push",
+                    dyn,
+                    _quick_duration("push", quick),
+                    no_pushes=True,
+                ),
+                RunSpec(
+                    "push_open_unpushed",
+                    "open loop, no pushes",
+                    "paper_open_loop",
+                    "push",
+                    (),
+                    _quick_duration("push", quick),
+                    no_pushes=True,
+                ),
+            ),
+            "push.png",
+        ),
         Experiment(
-            "alpha3_sweep", "alpha_3 trade-off",
+            "alpha3_sweep",
+            "alpha_3 trade-off",
             "tracking error against CoP margin as alpha_3 sweeps decades (set 1 otherwise, "
             "sharp_turn)",
             "a larger alpha_3 keeps the CoP closer to the centre at the cost of tracking "
             "error: the compromise follows the weights in a straightforward way",
-            tuple(RunSpec(f"alpha3_{a:.0e}", f"alpha_3 = {a:g}", "paper_set1", "sharp_turn",
-                          (f"weights.alpha3={a:g}",), duration=sharp) for a in alphas)
-            + tuple(RunSpec(f"alpha3_{a:.0e}_zeta1", f"alpha_3 = {a:g}, zeta_f = 1",
-                            "paper_set1", "sharp_turn",
-                            (f"weights.alpha3={a:g}", f"weights.zeta_f={DIAGNOSTIC_ZETA:g}"),
-                            duration=sharp) for a in alphas),
-            "alpha3_tradeoff.png"),
+            tuple(
+                RunSpec(
+                    f"alpha3_{a:.0e}",
+                    f"alpha_3 = {a:g}",
+                    "paper_set1",
+                    "sharp_turn",
+                    (f"weights.alpha3={a:g}",),
+                    duration=sharp,
+                )
+                for a in alphas
+            )
+            + tuple(
+                RunSpec(
+                    f"alpha3_{a:.0e}_zeta1",
+                    f"alpha_3 = {a:g}, zeta_f = 1",
+                    "paper_set1",
+                    "sharp_turn",
+                    (f"weights.alpha3={a:g}", f"weights.zeta_f={DIAGNOSTIC_ZETA:g}"),
+                    duration=sharp,
+                )
+                for a in alphas
+            ),
+            "alpha3_tradeoff.png",
+        ),
     ]
 
 
 # ----------------------------------------------------------------------------- running
+
 
 def dynamic_available() -> bool:
     """True when the dynamic simulator's module is installed."""
@@ -308,8 +444,9 @@ class Progress:
         except ImportError:
             self._bar = None
         else:
-            self._bar = tqdm(total=total, unit="period", desc="report", file=sys.stderr,
-                             dynamic_ncols=True)
+            self._bar = tqdm(
+                total=total, unit="period", desc="report", file=sys.stderr, dynamic_ncols=True
+            )
 
     def start(self, key: str) -> None:
         self.index += 1
@@ -332,13 +469,15 @@ class Progress:
 
 
 def _periods(spec: RunSpec, config: Config) -> int:
-    duration = spec.duration if spec.duration is not None else Scenario.named(
-        spec.scenario).duration
+    duration = (
+        spec.duration if spec.duration is not None else Scenario.named(spec.scenario).duration
+    )
     return int(round(duration / config.controller.period)) + 1
 
 
-def run_experiments(exps: Iterable[Experiment], progress: bool = True,
-                    runs_dir: FilePath | None = None) -> Results:
+def run_experiments(
+    exps: Iterable[Experiment], progress: bool = True, runs_dir: FilePath | None = None
+) -> Results:
     """Run every spec of ``exps`` (dynamic-plant runs only if that plant exists).
 
     Args:
@@ -362,8 +501,13 @@ def run_experiments(exps: Iterable[Experiment], progress: bool = True,
             config = configs[spec.key]
             csv_path = runs_dir / f"{spec.key}.csv" if runs_dir is not None else None
             try:
-                log = simulate(config, spec.scenario_object(), spec.duration,
-                               csv_path=csv_path, progress=bar.update)
+                log = simulate(
+                    config,
+                    spec.scenario_object(),
+                    spec.duration,
+                    csv_path=csv_path,
+                    progress=bar.update,
+                )
             except Exception as exc:  # noqa: BLE001 - reported in the table, see below
                 if config.sim.kind != "dynamic":
                     raise
@@ -378,6 +522,7 @@ def run_experiments(exps: Iterable[Experiment], progress: bool = True,
 
 
 # ----------------------------------------------------------------------------- analysis
+
 
 def cop_relative(log: RunLog) -> np.ndarray:
     """CoP minus base, world axes (rows, 2), m."""
@@ -457,8 +602,9 @@ def first_corner(scenario: Scenario, min_angle: float = math.radians(30.0)) -> C
         ua, ub = a / la, b / lb
         angle = math.atan2(float(_cross(ua, ub)), float(ua @ ub))
         if abs(angle) > min_angle:
-            return Corner(pts[i].copy(), ua, ub, math.copysign(1.0, angle),
-                          travelled / scenario.path.speed)
+            return Corner(
+                pts[i].copy(), ua, ub, math.copysign(1.0, angle), travelled / scenario.path.speed
+            )
     return None
 
 
@@ -496,8 +642,7 @@ def turn_behaviour(log: RunLog, corner: Corner, window: float = 1.0) -> TurnBeha
         return TurnBehaviour(at_corner, 0.0, corner.time, 0.0)
     idx = np.flatnonzero(mask)
     k = idx[np.argmax(np.abs(lean[idx]))]
-    return TurnBehaviour(at_corner, float(lean[k]), float(t[k]),
-                         float(max(0.0, -lean[idx].min())))
+    return TurnBehaviour(at_corner, float(lean[k]), float(t[k]), float(max(0.0, -lean[idx].min())))
 
 
 @dataclass(frozen=True)
@@ -517,8 +662,9 @@ class Curve:
     max_ratio: float
 
 
-def curves(log: RunLog, min_rate: float = 0.3, min_duration: float = 0.5,
-           lead: float = 0.5) -> list[Curve]:
+def curves(
+    log: RunLog, min_rate: float = 0.3, min_duration: float = 0.5, lead: float = 0.5
+) -> list[Curve]:
     """The curves of the reference, where its heading turns faster than ``min_rate`` (rad/s)
     for at least ``min_duration`` (s), each with the body's lean and the CoP's ratio."""
     c = log.columns
@@ -613,6 +759,7 @@ def error_at(log: RunLog, time: float) -> float:
 
 # ----------------------------------------------------------------------------- claims
 
+
 def _fmt_m(value: float) -> str:
     """A length in m with a sensible unit."""
     if abs(value) < 0.01:
@@ -637,32 +784,55 @@ def claims_fig5(r: Results) -> list[Claim]:
     paper_b = "the upper body leans toward the inside of the turn"
     paper_c = "the CoP stays inside D''"
     if gone:
-        return [_not_checked(k, "fig5", p, gone) for k, p in
-                (("fig5.anticipation", paper_a), ("fig5.lean_inside", paper_b),
-                 ("fig5.cop_inside", paper_c))]
+        return [
+            _not_checked(k, "fig5", p, gone)
+            for k, p in (
+                ("fig5.anticipation", paper_a),
+                ("fig5.lean_inside", paper_b),
+                ("fig5.cop_inside", paper_c),
+            )
+        ]
     log = r.logs["fig5"]
     corner = first_corner(log.scenario)
     assert corner is not None  # sharp_turn has a corner
     tb = turn_behaviour(log, corner)
-    out.append(Claim(
-        "fig5.anticipation", "fig5", paper_a, tb.base_inside_at_corner > 0.0,
-        f"when the reference reaches the corner (t = {corner.time:.2f} s) the base is "
-        f"{_fmt_m(tb.base_inside_at_corner)} toward the inside of the turn from the incoming "
-        "line (positive = it has already started turning)."))
+    out.append(
+        Claim(
+            "fig5.anticipation",
+            "fig5",
+            paper_a,
+            tb.base_inside_at_corner > 0.0,
+            f"when the reference reaches the corner (t = {corner.time:.2f} s) the base is "
+            f"{_fmt_m(tb.base_inside_at_corner)} toward the inside of the turn from the incoming "
+            "line (positive = it has already started turning).",
+        )
+    )
     words = "inside" if tb.lean_inside > 0 else "outside"
-    out.append(Claim(
-        "fig5.lean_inside", "fig5", paper_b, tb.lean_inside > 0.0,
-        f"in the second before the corner the largest lateral body offset is "
-        f"{_fmt_m(abs(tb.lean_inside))} toward the {words} of the turn (t = "
-        f"{tb.lean_time:.1f} s); the largest outward lean in that second is "
-        f"{_fmt_m(tb.max_outward_lean)}."))
+    out.append(
+        Claim(
+            "fig5.lean_inside",
+            "fig5",
+            paper_b,
+            tb.lean_inside > 0.0,
+            f"in the second before the corner the largest lateral body offset is "
+            f"{_fmt_m(abs(tb.lean_inside))} toward the {words} of the turn (t = "
+            f"{tb.lean_time:.1f} s); the largest outward lean in that second is "
+            f"{_fmt_m(tb.max_outward_lean)}.",
+        )
+    )
     m = log.metrics
     ph = phase_ratios(log)
-    out.append(Claim(
-        "fig5.cop_inside", "fig5", paper_c, m.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
-        f"max CoP octagon ratio {m.max_cop_octagon_ratio:.3f} (1 = on D'') at t = "
-        f"{ph.overall_time:.1f} s, {ph.turn:.3f} within {TURN_WINDOW:g} s of the corner; "
-        f"minimum margin to D {_fmt_m(m.min_support_margin)}."))
+    out.append(
+        Claim(
+            "fig5.cop_inside",
+            "fig5",
+            paper_c,
+            m.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
+            f"max CoP octagon ratio {m.max_cop_octagon_ratio:.3f} (1 = on D'') at t = "
+            f"{ph.overall_time:.1f} s, {ph.turn:.3f} within {TURN_WINDOW:g} s of the corner; "
+            f"minimum margin to D {_fmt_m(m.min_support_margin)}.",
+        )
+    )
     return out
 
 
@@ -674,15 +844,24 @@ def claims_fig6(r: Results) -> list[Claim]:
         return [_not_checked("fig6.cop_vs_tracking", "fig6", paper, gone)]
     m1, m2 = r.logs["fig5"].metrics, r.logs["fig6"].metrics
     p1, p2 = phase_ratios(r.logs["fig5"]), phase_ratios(r.logs["fig6"])
-    holds = (m2.max_cop_octagon_ratio < m1.max_cop_octagon_ratio and p2.turn < p1.turn
-             and m2.tracking_rms > m1.tracking_rms)
-    return [Claim(
-        "fig6.cop_vs_tracking", "fig6", paper, holds,
-        f"max CoP octagon ratio {m2.max_cop_octagon_ratio:.3f} (set 2) against "
-        f"{m1.max_cop_octagon_ratio:.3f} (set 1) over the run, {p2.turn:.3f} against "
-        f"{p1.turn:.3f} around the corner; tracking RMS {_fmt_m(m2.tracking_rms)} "
-        f"against {_fmt_m(m1.tracking_rms)} (max {_fmt_m(m2.max_tracking_error)} against "
-        f"{_fmt_m(m1.max_tracking_error)}).")]
+    holds = (
+        m2.max_cop_octagon_ratio < m1.max_cop_octagon_ratio
+        and p2.turn < p1.turn
+        and m2.tracking_rms > m1.tracking_rms
+    )
+    return [
+        Claim(
+            "fig6.cop_vs_tracking",
+            "fig6",
+            paper,
+            holds,
+            f"max CoP octagon ratio {m2.max_cop_octagon_ratio:.3f} (set 2) against "
+            f"{m1.max_cop_octagon_ratio:.3f} (set 1) over the run, {p2.turn:.3f} against "
+            f"{p1.turn:.3f} around the corner; tracking RMS {_fmt_m(m2.tracking_rms)} "
+            f"against {_fmt_m(m1.tracking_rms)} (max {_fmt_m(m2.max_tracking_error)} against "
+            f"{_fmt_m(m1.max_tracking_error)}).",
+        )
+    ]
 
 
 def claims_fig7(r: Results) -> list[Claim]:
@@ -692,27 +871,45 @@ def claims_fig7(r: Results) -> list[Claim]:
     paper_c = "on a plant identical to its model the 1-mass CoP stays inside D'' (hard rows)"
     gone = _missing(r, ["fig5", "fig7"])
     if gone:
-        return [_not_checked(k, "fig7", p, gone) for k, p in
-                (("fig7.cop_closer", paper_a), ("fig7.tracks", paper_b),
-                 ("fig7.cop_inside", paper_c))]
+        return [
+            _not_checked(k, "fig7", p, gone)
+            for k, p in (
+                ("fig7.cop_closer", paper_a),
+                ("fig7.tracks", paper_b),
+                ("fig7.cop_inside", paper_c),
+            )
+        ]
     m2, m1 = r.logs["fig5"].metrics, r.logs["fig7"].metrics
     p2, p1 = phase_ratios(r.logs["fig5"]), phase_ratios(r.logs["fig7"])
     return [
-        Claim("fig7.cop_closer", "fig7", paper_a,
-              p1.turn > p2.turn and m1.max_cop_octagon_ratio > m2.max_cop_octagon_ratio
-              and m1.min_support_margin < m2.min_support_margin,
-              f"around the corner the max CoP octagon ratio is {p1.turn:.3f} (1-mass) against "
-              f"{p2.turn:.3f} (2-mass), over the run {m1.max_cop_octagon_ratio:.3f} against "
-              f"{m2.max_cop_octagon_ratio:.3f}; minimum margin to D "
-              f"{_fmt_m(m1.min_support_margin)} against {_fmt_m(m2.min_support_margin)}; the "
-              f"1-mass body stays within {_fmt_m(m1.max_body_offset)} of the base."),
-        Claim("fig7.tracks", "fig7", paper_b,
-              m1.tracking_rms <= ADEQUATE_TRACKING * m2.tracking_rms,
-              f"tracking RMS {_fmt_m(m1.tracking_rms)} against {_fmt_m(m2.tracking_rms)} for "
-              f"the 2-mass model (adequate: at most {ADEQUATE_TRACKING:g} times)."),
-        Claim("fig7.cop_inside", "fig7", paper_c,
-              m1.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
-              f"max ratio {m1.max_cop_octagon_ratio:.6f} on the kinematic plant."),
+        Claim(
+            "fig7.cop_closer",
+            "fig7",
+            paper_a,
+            p1.turn > p2.turn
+            and m1.max_cop_octagon_ratio > m2.max_cop_octagon_ratio
+            and m1.min_support_margin < m2.min_support_margin,
+            f"around the corner the max CoP octagon ratio is {p1.turn:.3f} (1-mass) against "
+            f"{p2.turn:.3f} (2-mass), over the run {m1.max_cop_octagon_ratio:.3f} against "
+            f"{m2.max_cop_octagon_ratio:.3f}; minimum margin to D "
+            f"{_fmt_m(m1.min_support_margin)} against {_fmt_m(m2.min_support_margin)}; the "
+            f"1-mass body stays within {_fmt_m(m1.max_body_offset)} of the base.",
+        ),
+        Claim(
+            "fig7.tracks",
+            "fig7",
+            paper_b,
+            m1.tracking_rms <= ADEQUATE_TRACKING * m2.tracking_rms,
+            f"tracking RMS {_fmt_m(m1.tracking_rms)} against {_fmt_m(m2.tracking_rms)} for "
+            f"the 2-mass model (adequate: at most {ADEQUATE_TRACKING:g} times).",
+        ),
+        Claim(
+            "fig7.cop_inside",
+            "fig7",
+            paper_c,
+            m1.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
+            f"max ratio {m1.max_cop_octagon_ratio:.6f} on the kinematic plant.",
+        ),
     ]
 
 
@@ -722,21 +919,32 @@ def claims_fig8(r: Results) -> list[Claim]:
     paper_b = "open loop is slightly less smooth (on the robot; may not reproduce here)"
     gone = _missing(r, ["fig8_open", "fig8_closed"])
     if gone:
-        return [_not_checked("fig8.drift", "fig8", paper_a, gone),
-                _not_checked("fig8.smoothness", "fig8", paper_b, gone)]
+        return [
+            _not_checked("fig8.drift", "fig8", paper_a, gone),
+            _not_checked("fig8.smoothness", "fig8", paper_b, gone),
+        ]
     lo, lc = r.logs["fig8_open"], r.logs["fig8_closed"]
     end_o, end_c = float(tracking_errors(lo)[-1]), float(tracking_errors(lc)[-1])
     jo, jc = jerk_rms(lo), jerk_rms(lc)
     return [
-        Claim("fig8.drift", "fig8", paper_a,
-              lo.metrics.tracking_rms > lc.metrics.tracking_rms and end_o > end_c,
-              f"tracking RMS {_fmt_m(lo.metrics.tracking_rms)} open against "
-              f"{_fmt_m(lc.metrics.tracking_rms)} closed; error at the end of the run "
-              f"{_fmt_m(end_o)} against {_fmt_m(end_c)}; open loop {_balance_words(lo.metrics)}, "
-              f"closed loop {_balance_words(lc.metrics)}."),
-        Claim("fig8.smoothness", "fig8", paper_b, jo > jc,
-              f"RMS base jerk {jo:.3f} m/s^3 open against {jc:.3f} m/s^3 closed (closed loop "
-              "feeds back the simulator's sensor noise)."),
+        Claim(
+            "fig8.drift",
+            "fig8",
+            paper_a,
+            lo.metrics.tracking_rms > lc.metrics.tracking_rms and end_o > end_c,
+            f"tracking RMS {_fmt_m(lo.metrics.tracking_rms)} open against "
+            f"{_fmt_m(lc.metrics.tracking_rms)} closed; error at the end of the run "
+            f"{_fmt_m(end_o)} against {_fmt_m(end_c)}; open loop {_balance_words(lo.metrics)}, "
+            f"closed loop {_balance_words(lc.metrics)}.",
+        ),
+        Claim(
+            "fig8.smoothness",
+            "fig8",
+            paper_b,
+            jo > jc,
+            f"RMS base jerk {jo:.3f} m/s^3 open against {jc:.3f} m/s^3 closed (closed loop "
+            "feeds back the simulator's sensor noise).",
+        ),
     ]
 
 
@@ -747,9 +955,14 @@ def claims_fig9(r: Results) -> list[Claim]:
     paper_c = "the CoP stays inside D''"
     gone = _missing(r, ["fig9"])
     if gone:
-        return [_not_checked(k, "fig9", p, gone) for k, p in
-                (("fig9.lean_inside", paper_a), ("fig9.cop_near_bound", paper_b),
-                 ("fig9.cop_inside", paper_c))]
+        return [
+            _not_checked(k, "fig9", p, gone)
+            for k, p in (
+                ("fig9.lean_inside", paper_a),
+                ("fig9.cop_near_bound", paper_b),
+                ("fig9.cop_inside", paper_c),
+            )
+        ]
     log = r.logs["fig9"]
     found = curves(log)
     inside = [cv for cv in found if cv.lean_inside > 0.0]
@@ -760,17 +973,30 @@ def claims_fig9(r: Results) -> list[Claim]:
     times = ", ".join(f"{cv.start * T:.1f}-{cv.stop * T:.1f}" for cv in found)
     m = log.metrics
     return [
-        Claim("fig9.lean_inside", "fig9", paper_a,
-              bool(found) and len(inside) == len(found),
-              f"{len(inside)} of {len(found)} curves (t = {times} s) have the body leaning "
-              f"inside; signed leans (mm, + = inside): {leans or 'none'}."),
-        Claim("fig9.cop_near_bound", "fig9", paper_b, bool(found) and len(near) == len(found),
-              f"{len(near)} of {len(found)} curves reach a CoP ratio of {NEAR_BOUND_RATIO:g}; "
-              f"per-curve maxima: {ratios or 'none'}."),
-        Claim("fig9.cop_inside", "fig9", paper_c,
-              m.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
-              f"max ratio {m.max_cop_octagon_ratio:.6f}, min margin to D "
-              f"{_fmt_m(m.min_support_margin)}."),
+        Claim(
+            "fig9.lean_inside",
+            "fig9",
+            paper_a,
+            bool(found) and len(inside) == len(found),
+            f"{len(inside)} of {len(found)} curves (t = {times} s) have the body leaning "
+            f"inside; signed leans (mm, + = inside): {leans or 'none'}.",
+        ),
+        Claim(
+            "fig9.cop_near_bound",
+            "fig9",
+            paper_b,
+            bool(found) and len(near) == len(found),
+            f"{len(near)} of {len(found)} curves reach a CoP ratio of {NEAR_BOUND_RATIO:g}; "
+            f"per-curve maxima: {ratios or 'none'}.",
+        ),
+        Claim(
+            "fig9.cop_inside",
+            "fig9",
+            paper_c,
+            m.max_cop_octagon_ratio <= 1.0 + RATIO_TOLERANCE,
+            f"max ratio {m.max_cop_octagon_ratio:.6f}, min margin to D "
+            f"{_fmt_m(m.min_support_margin)}.",
+        ),
     ]
 
 
@@ -779,13 +1005,15 @@ def _sweep_logs(r: Results, exp: Experiment) -> list[tuple[RunSpec, RunLog]]:
 
 
 def _zeta_of(spec: RunSpec) -> float:
-    return float(next(o for o in spec.overrides if o.startswith("weights.zeta_f="))
-                 .split("=", 1)[1])
+    return float(
+        next(o for o in spec.overrides if o.startswith("weights.zeta_f=")).split("=", 1)[1]
+    )
 
 
 def _alpha3_of(spec: RunSpec) -> float:
-    return float(next(o for o in spec.overrides if o.startswith("weights.alpha3="))
-                 .split("=", 1)[1])
+    return float(
+        next(o for o in spec.overrides if o.startswith("weights.alpha3=")).split("=", 1)[1]
+    )
 
 
 def claims_zeta(r: Results, exp: Experiment) -> list[Claim]:
@@ -795,8 +1023,10 @@ def claims_zeta(r: Results, exp: Experiment) -> list[Claim]:
     runs = _sweep_logs(r, exp)
     if len(runs) < len(exp.runs):
         reason = _missing(r, [s.key for s in exp.runs]) or "runs missing"
-        return [_not_checked("zeta.straight_body", "zeta_sweep", paper_a, reason),
-                _not_checked("zeta.backwards", "zeta_sweep", paper_b, reason)]
+        return [
+            _not_checked("zeta.straight_body", "zeta_sweep", paper_a, reason),
+            _not_checked("zeta.backwards", "zeta_sweep", paper_b, reason),
+        ]
     runs.sort(key=lambda item: _zeta_of(item[0]))
     (s0, l0), (s1, l1) = runs[0], runs[-1]
     z1 = _zeta_of(s1)
@@ -804,21 +1034,32 @@ def claims_zeta(r: Results, exp: Experiment) -> list[Claim]:
     off0 = l0.metrics.max_body_offset
     back1, back0 = backward_excursion(l1), backward_excursion(l0)
     return [
-        Claim("zeta.straight_body", "zeta_sweep", paper_a,
-              _zeta_of(s0) == 0.0 and off0 < STRAIGHT_BODY,
-              f"max |c - b| {_fmt_m(off0)} at zeta_f = 0 (straight: below "
-              f"{_fmt_m(STRAIGHT_BODY)}), against {_fmt_m(l1.metrics.max_body_offset)} at "
-              f"zeta_f = {z1:g}."),
-        Claim("zeta.backwards", "zeta_sweep", paper_b, back1 > BACKWARD_MIN and back1 > back0,
-              f"backward excursion of the base in the first {BACKWARD_WINDOW:g} s: "
-              f"{_fmt_m(back1)} at zeta_f = {z1:g}, {_fmt_m(back0)} at 0 (counts from "
-              f"{_fmt_m(BACKWARD_MIN)}); per zeta_f (mm): {backs}."),
+        Claim(
+            "zeta.straight_body",
+            "zeta_sweep",
+            paper_a,
+            _zeta_of(s0) == 0.0 and off0 < STRAIGHT_BODY,
+            f"max |c - b| {_fmt_m(off0)} at zeta_f = 0 (straight: below "
+            f"{_fmt_m(STRAIGHT_BODY)}), against {_fmt_m(l1.metrics.max_body_offset)} at "
+            f"zeta_f = {z1:g}.",
+        ),
+        Claim(
+            "zeta.backwards",
+            "zeta_sweep",
+            paper_b,
+            back1 > BACKWARD_MIN and back1 > back0,
+            f"backward excursion of the base in the first {BACKWARD_WINDOW:g} s: "
+            f"{_fmt_m(back1)} at zeta_f = {z1:g}, {_fmt_m(back0)} at 0 (counts from "
+            f"{_fmt_m(BACKWARD_MIN)}); per zeta_f (mm): {backs}.",
+        ),
     ]
 
 
 #: The plants of the high-speed experiment: key suffix and words.
-HIGH_SPEED_PLANTS = (("dynamic", "the dynamic plant (default sim values)"),
-                     ("realistic", "the realistic plant (configs/realistic.yaml)"))
+HIGH_SPEED_PLANTS = (
+    ("dynamic", "the dynamic plant (default sim values)"),
+    ("realistic", "the realistic plant (configs/realistic.yaml)"),
+)
 
 
 def _balance_words(m: Any) -> str:
@@ -830,8 +1071,9 @@ def _balance_words(m: Any) -> str:
 def claims_high_speed(r: Results) -> list[Claim]:
     """High speed: 1-mass against 2-mass on each dynamic plant and on the kinematic one."""
     paper_a = "at high speed the 1-mass model loses balance, the 2-mass model keeps it"
-    paper_b = ("on a plant identical to the model both keep the CoP inside D'' (1-mass: hard "
-               "constraints)")
+    paper_b = (
+        "on a plant identical to the model both keep the CoP inside D'' (1-mass: hard constraints)"
+    )
     out = []
     for plant, words in HIGH_SPEED_PLANTS:
         keys = [f"high_speed_2mass_{plant}", f"high_speed_1mass_{plant}"]
@@ -843,26 +1085,37 @@ def claims_high_speed(r: Results) -> list[Claim]:
         m2, m1 = (r.logs[k].metrics for k in keys)
         holds = m1.fell and not m2.fell
         weaker = "smaller" if m1.min_support_margin < m2.min_support_margin else "not smaller"
-        out.append(Claim(
-            key, "high_speed", f"{paper_a} ({plant} plant)", holds,
-            f"on {words} the 1-mass robot {_balance_words(m1)} and the 2-mass robot "
-            f"{_balance_words(m2)}; minimum margin to D {_fmt_m(m1.min_support_margin)} "
-            f"(1-mass, {weaker}) against {_fmt_m(m2.min_support_margin)} (2-mass); QP "
-            f"failures {m1.qp_failures} and {m2.qp_failures}."))
+        out.append(
+            Claim(
+                key,
+                "high_speed",
+                f"{paper_a} ({plant} plant)",
+                holds,
+                f"on {words} the 1-mass robot {_balance_words(m1)} and the 2-mass robot "
+                f"{_balance_words(m2)}; minimum margin to D {_fmt_m(m1.min_support_margin)} "
+                f"(1-mass, {weaker}) against {_fmt_m(m2.min_support_margin)} (2-mass); QP "
+                f"failures {m1.qp_failures} and {m2.qp_failures}.",
+            )
+        )
     keys = ["high_speed_2mass_kinematic", "high_speed_1mass_kinematic"]
     gone = _missing(r, keys)
     if gone:
         out.append(_not_checked("high_speed.kinematic", "high_speed", paper_b, gone))
     else:
         m2, m1 = (r.logs[k].metrics for k in keys)
-        out.append(Claim(
-            "high_speed.kinematic", "high_speed", paper_b,
-            max(m1.max_cop_octagon_ratio, m2.max_cop_octagon_ratio) <= 1.0 + RATIO_TOLERANCE
-            and not (m1.fell or m2.fell),
-            f"max CoP octagon ratio {m1.max_cop_octagon_ratio:.3f} (1-mass) and "
-            f"{m2.max_cop_octagon_ratio:.3f} (2-mass); tracking RMS {_fmt_m(m1.tracking_rms)} "
-            f"and {_fmt_m(m2.tracking_rms)}; QP failures {m1.qp_failures} and "
-            f"{m2.qp_failures}."))
+        out.append(
+            Claim(
+                "high_speed.kinematic",
+                "high_speed",
+                paper_b,
+                max(m1.max_cop_octagon_ratio, m2.max_cop_octagon_ratio) <= 1.0 + RATIO_TOLERANCE
+                and not (m1.fell or m2.fell),
+                f"max CoP octagon ratio {m1.max_cop_octagon_ratio:.3f} (1-mass) and "
+                f"{m2.max_cop_octagon_ratio:.3f} (2-mass); tracking RMS {_fmt_m(m1.tracking_rms)} "
+                f"and {_fmt_m(m2.tracking_rms)}; QP failures {m1.qp_failures} and "
+                f"{m2.qp_failures}.",
+            )
+        )
     return out
 
 
@@ -878,25 +1131,30 @@ def claims_push(r: Results) -> list[Claim]:
     """Pushes: closed-loop reaction and recovery, and tipping, against open loop."""
     paper_a = "closed loop reacts to a push; open loop does not react"
     paper_b = "after reacting, closed loop returns to its unpushed motion"
-    paper_c = ("expected of feedback, not stated by the paper: closed loop tips no more than "
-               "open loop under the same pushes")
+    paper_c = (
+        "expected of feedback, not stated by the paper: closed loop tips no more than "
+        "open loop under the same pushes"
+    )
     keys = ["push_closed", "push_open", "push_closed_unpushed", "push_open_unpushed"]
     gone = _missing(r, keys)
     if gone:
-        return [_not_checked("push.reaction", "push", paper_a, gone),
-                _not_checked("push.recovery", "push", paper_b, gone),
-                _not_checked("push.balance", "push", paper_c, gone)]
+        return [
+            _not_checked("push.reaction", "push", paper_a, gone),
+            _not_checked("push.recovery", "push", paper_b, gone),
+            _not_checked("push.balance", "push", paper_c, gone),
+        ]
     lc, lo, uc, uo = (r.logs[k] for k in keys)
     dc, do = push_deviation(lc, uc), push_deviation(lo, uo)
     t = lc.columns["t"][: len(dc)]
     pushes = [p for p in lc.scenario.pushes if p.start + RECOVERY_TIME <= t[-1] + 1e-9]
     if not pushes:
         reason = "no push ends inside the run"
-        return [_not_checked("push.reaction", "push", paper_a, reason),
-                _not_checked("push.recovery", "push", paper_b, reason),
-                _not_checked("push.balance", "push", paper_c, reason)]
-    fell = (f"closed loop {_balance_words(lc.metrics)}, open loop "
-            f"{_balance_words(lo.metrics)}")
+        return [
+            _not_checked("push.reaction", "push", paper_a, reason),
+            _not_checked("push.recovery", "push", paper_b, reason),
+            _not_checked("push.balance", "push", paper_c, reason),
+        ]
+    fell = f"closed loop {_balance_words(lc.metrics)}, open loop {_balance_words(lo.metrics)}"
     n = min(len(dc), len(do))
     active = push_reaction(lc, uc, lo, uo)
     parts, recovered = [], True
@@ -905,31 +1163,49 @@ def claims_push(r: Results) -> list[Claim]:
         peak = float(dc[window].max())
         after = float(np.interp(p.start + RECOVERY_TIME, t, dc))
         recovered = recovered and after < RECOVERY_FRACTION * peak
-        parts.append(f"push at {p.start:g} s: peak {_fmt_m(peak)}, {_fmt_m(after)} "
-                     f"{RECOVERY_TIME:g} s later")
+        parts.append(
+            f"push at {p.start:g} s: peak {_fmt_m(peak)}, {_fmt_m(after)} {RECOVERY_TIME:g} s later"
+        )
     tilt_c, tilt_o = (float(np.max(lg.columns["tilt"])) for lg in (lc, lo))
     mc, mo = lc.metrics.min_support_margin, lo.metrics.min_support_margin
     return [
-        Claim("push.reaction", "push", paper_a, float(active.max()) > REACTION_MIN,
-              f"the pushes move the base by up to {_fmt_m(float(dc.max()))} in closed loop "
-              f"and {_fmt_m(float(do[:n].max()))} in open loop (each against the same run "
-              "without pushes). Open-loop commands never depend on the measurements (the "
-              "controller plans from its own prediction), so its deviation is the plant's "
-              "passive response; the closed loop's own reaction, the difference of the two, "
-              f"reaches {_fmt_m(float(active.max()))} (reacting: more than "
-              f"{_fmt_m(REACTION_MIN)}); {fell}."),
-        Claim("push.recovery", "push", paper_b, recovered,
-              "closed-loop base deviation caused by each push: " + "; ".join(parts)
-              + f" (recovered: below {RECOVERY_FRACTION:g} x the peak)."),
-        Claim("push.balance", "push", paper_c, mc >= mo and tilt_c <= tilt_o,
-              f"min CoP margin to D {_fmt_m(mc)} closed against {_fmt_m(mo)} open (negative: "
-              f"the robot tips onto two wheels); max tilt {math.degrees(tilt_c):.2f} deg "
-              f"against {math.degrees(tilt_o):.2f} deg; {fell}."),
+        Claim(
+            "push.reaction",
+            "push",
+            paper_a,
+            float(active.max()) > REACTION_MIN,
+            f"the pushes move the base by up to {_fmt_m(float(dc.max()))} in closed loop "
+            f"and {_fmt_m(float(do[:n].max()))} in open loop (each against the same run "
+            "without pushes). Open-loop commands never depend on the measurements (the "
+            "controller plans from its own prediction), so its deviation is the plant's "
+            "passive response; the closed loop's own reaction, the difference of the two, "
+            f"reaches {_fmt_m(float(active.max()))} (reacting: more than "
+            f"{_fmt_m(REACTION_MIN)}); {fell}.",
+        ),
+        Claim(
+            "push.recovery",
+            "push",
+            paper_b,
+            recovered,
+            "closed-loop base deviation caused by each push: "
+            + "; ".join(parts)
+            + f" (recovered: below {RECOVERY_FRACTION:g} x the peak).",
+        ),
+        Claim(
+            "push.balance",
+            "push",
+            paper_c,
+            mc >= mo and tilt_c <= tilt_o,
+            f"min CoP margin to D {_fmt_m(mc)} closed against {_fmt_m(mo)} open (negative: "
+            f"the robot tips onto two wheels); max tilt {math.degrees(tilt_c):.2f} deg "
+            f"against {math.degrees(tilt_o):.2f} deg; {fell}.",
+        ),
     ]
 
 
-def push_reaction(closed: RunLog, closed_unpushed: RunLog, open_: RunLog,
-                  open_unpushed: RunLog) -> np.ndarray:
+def push_reaction(
+    closed: RunLog, closed_unpushed: RunLog, open_: RunLog, open_unpushed: RunLog
+) -> np.ndarray:
     """Per row (m): the closed loop's own response to the pushes, ``|(b_c - b_c,unpushed) -
     (b_o - b_o,unpushed)|``: the base deviation of closed loop minus the passive deviation
     that open loop (whose commands ignore the measurements) shows under the same pushes."""
@@ -960,20 +1236,28 @@ def alpha3_series(r: Results, exp: Experiment, zeta: float) -> list[tuple[float,
 
 def claims_alpha3(r: Results, exp: Experiment) -> list[Claim]:
     """The alpha_3 trade-off: its two ends, and whether it is monotone in between."""
-    paper_a = ("from the smallest to the largest alpha_3 the CoP margin grows and the "
-               "tracking error grows")
-    paper_b = ("the compromise follows alpha_3 straightforwardly: tracking error and CoP "
-               "margin both grow monotonically over the decades")
+    paper_a = (
+        "from the smallest to the largest alpha_3 the CoP margin grows and the tracking error grows"
+    )
+    paper_b = (
+        "the compromise follows alpha_3 straightforwardly: tracking error and CoP "
+        "margin both grow monotonically over the decades"
+    )
     runs = alpha3_series(r, exp, 0.5)
     if len(runs) < 2:
         reason = _missing(r, [s.key for s in exp.runs]) or "runs missing"
-        return [_not_checked("alpha3.ends", "alpha3_sweep", paper_a, reason),
-                _not_checked("alpha3.monotone", "alpha3_sweep", paper_b, reason)]
+        return [
+            _not_checked("alpha3.ends", "alpha3_sweep", paper_a, reason),
+            _not_checked("alpha3.monotone", "alpha3_sweep", paper_b, reason),
+        ]
     rms = [lg.metrics.tracking_rms for _, lg in runs]
     margin = [lg.metrics.min_support_margin for _, lg in runs]
     turn = [phase_ratios(lg).turn for _, lg in runs]
-    table = ", ".join(f"{a:g}: {lg.metrics.tracking_rms * 1000:.0f} mm / "
-                      f"{lg.metrics.min_support_margin * 1000:.1f} mm" for a, lg in runs)
+    table = ", ".join(
+        f"{a:g}: {lg.metrics.tracking_rms * 1000:.0f} mm / "
+        f"{lg.metrics.min_support_margin * 1000:.1f} mm"
+        for a, lg in runs
+    )
     ends = rms[-1] > rms[0] and margin[-1] > margin[0]
     rms_up = _monotone(rms, True, 1e-4)  # 0.1 mm
     margin_up = _monotone(margin, True, 1e-4)
@@ -981,27 +1265,43 @@ def claims_alpha3(r: Results, exp: Experiment) -> list[Claim]:
     if not rms_up:
         where.append("the tracking RMS is not monotone")
     if not margin_up:
-        drops = [f"{runs[i][0]:g} -> {runs[i + 1][0]:g}" for i in range(len(runs) - 1)
-                 if margin[i + 1] < margin[i] - 1e-4]
+        drops = [
+            f"{runs[i][0]:g} -> {runs[i + 1][0]:g}"
+            for i in range(len(runs) - 1)
+            if margin[i + 1] < margin[i] - 1e-4
+        ]
         where.append(f"the CoP margin shrinks from alpha_3 = {', '.join(drops)}")
     diag = alpha3_series(r, exp, DIAGNOSTIC_ZETA)
     diag_text = ""
     if diag:
         dturn = [phase_ratios(lg).turn for _, lg in diag]
         shape = "monotone" if _monotone(dturn, False, MONOTONE_TOLERANCE) else "not monotone"
-        diag_text = (f" With zeta_f = {DIAGNOSTIC_ZETA:g} (CoP centring only) the max ratio "
-                     "around the corner is " + ", ".join(f"{x:.2f}" for x in dturn)
-                     + f" ({shape}).")
+        diag_text = (
+            f" With zeta_f = {DIAGNOSTIC_ZETA:g} (CoP centring only) the max ratio "
+            "around the corner is " + ", ".join(f"{x:.2f}" for x in dturn) + f" ({shape})."
+        )
     return [
-        Claim("alpha3.ends", "alpha3_sweep", paper_a, ends,
-              f"alpha_3 = {runs[0][0]:g}: tracking RMS {_fmt_m(rms[0])}, min margin to D "
-              f"{_fmt_m(margin[0])}; alpha_3 = {runs[-1][0]:g}: {_fmt_m(rms[-1])}, "
-              f"{_fmt_m(margin[-1])}."),
-        Claim("alpha3.monotone", "alpha3_sweep", paper_b, rms_up and margin_up,
-              f"alpha_3: tracking RMS / min margin to D = {table}"
-              + (f" ({'; '.join(where)})" if where else "")
-              + ". Max CoP ratio around the corner (zeta_f = 0.5): "
-              + ", ".join(f"{x:.2f}" for x in turn) + "." + diag_text),
+        Claim(
+            "alpha3.ends",
+            "alpha3_sweep",
+            paper_a,
+            ends,
+            f"alpha_3 = {runs[0][0]:g}: tracking RMS {_fmt_m(rms[0])}, min margin to D "
+            f"{_fmt_m(margin[0])}; alpha_3 = {runs[-1][0]:g}: {_fmt_m(rms[-1])}, "
+            f"{_fmt_m(margin[-1])}.",
+        ),
+        Claim(
+            "alpha3.monotone",
+            "alpha3_sweep",
+            paper_b,
+            rms_up and margin_up,
+            f"alpha_3: tracking RMS / min margin to D = {table}"
+            + (f" ({'; '.join(where)})" if where else "")
+            + ". Max CoP ratio around the corner (zeta_f = 0.5): "
+            + ", ".join(f"{x:.2f}" for x in turn)
+            + "."
+            + diag_text,
+        ),
     ]
 
 
@@ -1013,14 +1313,21 @@ def all_claims(exps: list[Experiment], r: Results) -> list[Claim]:
     out += claims_zeta(r, by_key["zeta_sweep"])
     out += claims_high_speed(r) + claims_push(r)
     out += claims_alpha3(r, by_key["alpha3_sweep"])
-    return [dataclasses.replace(c, holds=None if c.holds is None else bool(c.holds))
-            for c in out]
+    return [dataclasses.replace(c, holds=None if c.holds is None else bool(c.holds)) for c in out]
 
 
 # ----------------------------------------------------------------------------- figures
 
-COLORS = {"ref": "0.25", "base": "tab:blue", "body": "tab:orange", "cop": "tab:green",
-          "D": "tab:purple", "octagon": "tab:red", "H": "tab:brown", "other": "0.6"}
+COLORS = {
+    "ref": "0.25",
+    "base": "tab:blue",
+    "body": "tab:orange",
+    "cop": "tab:green",
+    "D": "tab:purple",
+    "octagon": "tab:red",
+    "H": "tab:brown",
+    "other": "0.6",
+}
 
 
 def _matplotlib():
@@ -1051,8 +1358,9 @@ def _instants(log: RunLog, count: int = 5) -> list[int]:
     return sorted({int(np.argmin(np.abs(t - s))) for s in times if 0.0 <= s <= t[-1]})
 
 
-def _draw_shapes(ax: Any, log: RunLog, rows: Iterable[int], label: bool = True,
-                 annotate: bool = True) -> None:
+def _draw_shapes(
+    ax: Any, log: RunLog, rows: Iterable[int], label: bool = True, annotate: bool = True
+) -> None:
     """D (turning with the yaw) and D'' (world axes) around the base at ``rows``, with the
     CoP (x) and the upper body (o) at those instants."""
     c = log.columns
@@ -1063,39 +1371,77 @@ def _draw_shapes(ax: Any, log: RunLog, rows: Iterable[int], label: bool = True,
         tri = geometry.triangle_vertices(b, float(c["base_yaw"][k]), r)
         first = label and n == 0
         ax.fill(tri[:, 0], tri[:, 1], color=COLORS["D"], alpha=0.10, lw=0)
-        ax.plot(*np.vstack([tri, tri[:1]]).T, color=COLORS["D"], lw=1.0,
-                label="D (wheel triangle)" if first else None)
+        ax.plot(
+            *np.vstack([tri, tri[:1]]).T,
+            color=COLORS["D"],
+            lw=1.0,
+            label="D (wheel triangle)" if first else None,
+        )
         octo = np.vstack([octagon, octagon[:1]]) + b
-        ax.plot(octo[:, 0], octo[:, 1], color=COLORS["octagon"], lw=1.0,
-                label="D'' (CoP octagon)" if first else None)
+        ax.plot(
+            octo[:, 0],
+            octo[:, 1],
+            color=COLORS["octagon"],
+            lw=1.0,
+            label="D'' (CoP octagon)" if first else None,
+        )
         ax.plot(c["cop_x"][k], c["cop_y"][k], "x", color=COLORS["cop"], ms=7, mew=2)
         ax.plot(c["body_x"][k], c["body_y"][k], "o", color=COLORS["body"], ms=4)
         ax.plot(b[0], b[1], ".", color=COLORS["base"], ms=6)
         if annotate:
-            ax.annotate(f"t={c['t'][k]:.1f}s", b + np.array([2.2 * r, -2.2 * r]), fontsize=8,
-                        color="0.2")
+            ax.annotate(
+                f"t={c['t'][k]:.1f}s", b + np.array([2.2 * r, -2.2 * r]), fontsize=8, color="0.2"
+            )
 
 
-def _draw_paths(ax: Any, log: RunLog, compare: RunLog | None = None,
-                compare_label: str = "", legend: bool = True) -> None:
+def _draw_paths(
+    ax: Any,
+    log: RunLog,
+    compare: RunLog | None = None,
+    compare_label: str = "",
+    legend: bool = True,
+) -> None:
     c = log.columns
     wp = log.scenario.path.waypoints
-    ax.plot(wp[:, 0], wp[:, 1], "--", color=COLORS["ref"], lw=1.2,
-            label="reference" if legend else None)
+    ax.plot(
+        wp[:, 0], wp[:, 1], "--", color=COLORS["ref"], lw=1.2, label="reference" if legend else None
+    )
     if compare is not None:
         cc = compare.columns
-        ax.plot(cc["base_x"], cc["base_y"], color=COLORS["other"], lw=2.0,
-                label=f"base, {compare_label}" if legend else None)
-    ax.plot(c["base_x"], c["base_y"], color=COLORS["base"], lw=1.8,
-            label="base b" if legend else None)
-    ax.plot(c["body_x"], c["body_y"], color=COLORS["body"], lw=1.2,
-            label="upper body c" if legend else None)
-    ax.plot(c["cop_x"], c["cop_y"], color=COLORS["cop"], lw=0.9, alpha=0.9,
-            label="CoP p" if legend else None)
+        ax.plot(
+            cc["base_x"],
+            cc["base_y"],
+            color=COLORS["other"],
+            lw=2.0,
+            label=f"base, {compare_label}" if legend else None,
+        )
+    ax.plot(
+        c["base_x"], c["base_y"], color=COLORS["base"], lw=1.8, label="base b" if legend else None
+    )
+    ax.plot(
+        c["body_x"],
+        c["body_y"],
+        color=COLORS["body"],
+        lw=1.2,
+        label="upper body c" if legend else None,
+    )
+    ax.plot(
+        c["cop_x"],
+        c["cop_y"],
+        color=COLORS["cop"],
+        lw=0.9,
+        alpha=0.9,
+        label="CoP p" if legend else None,
+    )
 
 
-def _draw_top_view(ax: Any, log: RunLog, compare: RunLog | None = None,
-                   compare_label: str = "", instants: bool = True) -> None:
+def _draw_top_view(
+    ax: Any,
+    log: RunLog,
+    compare: RunLog | None = None,
+    compare_label: str = "",
+    instants: bool = True,
+) -> None:
     _draw_paths(ax, log, compare, compare_label)
     if instants:
         _draw_shapes(ax, log, _instants(log))
@@ -1114,8 +1460,9 @@ def _draw_corner_inset(ax: Any, log: RunLog, compare: RunLog | None = None) -> N
         return
     half = 0.32  # m, half width of the zoom
     c = log.columns
-    base = np.array([np.interp(corner.time, t, c["base_x"]),
-                     np.interp(corner.time, t, c["base_y"])])
+    base = np.array(
+        [np.interp(corner.time, t, c["base_x"]), np.interp(corner.time, t, c["base_y"])]
+    )
     if np.linalg.norm(base - corner.point) < 0.5 * half:  # at the corner: frame both
         inner = corner.point + half * 0.45 * (corner.outgoing - corner.incoming)
     else:  # the base cuts the corner far inside: follow the base
@@ -1125,25 +1472,38 @@ def _draw_corner_inset(ax: Any, log: RunLog, compare: RunLog | None = None) -> N
     rows = sorted({int(np.argmin(np.abs(t - (corner.time + dt)))) for dt in (-0.3, 0.0, 0.3)})
     _draw_shapes(inset, log, rows[1:2], label=False, annotate=False)
     for k in rows:
-        inset.plot(log.columns["cop_x"][k], log.columns["cop_y"][k], "x",
-                   color=COLORS["cop"], ms=7, mew=2)
-        inset.plot(log.columns["body_x"][k], log.columns["body_y"][k], "o",
-                   color=COLORS["body"], ms=4)
-        inset.annotate(f"{t[k]:.1f}s", (log.columns["body_x"][k], log.columns["body_y"][k]),
-                       xytext=(-22, 4), textcoords="offset points", fontsize=7,
-                       color=COLORS["body"])
+        inset.plot(
+            log.columns["cop_x"][k], log.columns["cop_y"][k], "x", color=COLORS["cop"], ms=7, mew=2
+        )
+        inset.plot(
+            log.columns["body_x"][k], log.columns["body_y"][k], "o", color=COLORS["body"], ms=4
+        )
+        inset.annotate(
+            f"{t[k]:.1f}s",
+            (log.columns["body_x"][k], log.columns["body_y"][k]),
+            xytext=(-22, 4),
+            textcoords="offset points",
+            fontsize=7,
+            color=COLORS["body"],
+        )
     inset.set_xlim(inner[0] - half, inner[0] + half)
     inset.set_ylim(inner[1] - half, inner[1] + half)
     inset.set_aspect("equal")
     inset.tick_params(labelsize=7)
     inset.grid(True, alpha=0.3)
-    inset.set_title(f"zoom on the corner (D, D'' at t = {t[rows[len(rows) // 2]]:.1f} s)",
-                    fontsize=8)
+    inset.set_title(
+        f"zoom on the corner (D, D'' at t = {t[rows[len(rows) // 2]]:.1f} s)", fontsize=8
+    )
     ax.indicate_inset_zoom(inset, edgecolor="0.4")
 
 
-def _draw_time_plots(axes: list[Any], log: RunLog, compare: RunLog | None = None,
-                     compare_label: str = "", marks: Iterable[tuple[float, str]] = ()) -> None:
+def _draw_time_plots(
+    axes: list[Any],
+    log: RunLog,
+    compare: RunLog | None = None,
+    compare_label: str = "",
+    marks: Iterable[tuple[float, str]] = (),
+) -> None:
     c = log.columns
     t = c["t"]
     robot = log.config.robot
@@ -1155,48 +1515,87 @@ def _draw_time_plots(axes: list[Any], log: RunLog, compare: RunLog | None = None
     a1.plot(t, c["base_y"], color="tab:red", lw=1.6, label="base y")
     if compare is not None:
         cc = compare.columns
-        a1.plot(cc["t"], cc["base_x"], color=COLORS["other"], lw=1.0,
-                label=f"base x, y ({compare_label})")
+        a1.plot(
+            cc["t"],
+            cc["base_x"],
+            color=COLORS["other"],
+            lw=1.0,
+            label=f"base x, y ({compare_label})",
+        )
         a1.plot(cc["t"], cc["base_y"], color=COLORS["other"], lw=1.0)
     m = log.metrics
     a1.set_ylabel("position (m)")
-    a1.set_title(f"base vs reference: tracking RMS {_fmt_m(m.tracking_rms)}, "
-                 f"max {_fmt_m(m.max_tracking_error)}", fontsize=9)
+    a1.set_title(
+        f"base vs reference: tracking RMS {_fmt_m(m.tracking_rms)}, "
+        f"max {_fmt_m(m.max_tracking_error)}",
+        fontsize=9,
+    )
     rel = cop_relative(log)
     a2.plot(t, rel[:, 0], color="tab:blue", lw=1.4, label="p - b, x")
     a2.plot(t, rel[:, 1], color="tab:red", lw=1.4, label="p - b, y")
-    a2.plot(t, octagon_ratios(log) * bound, color="0.35", lw=0.8, alpha=0.7,
-            label="octagon ratio x 3r~ (on D'' at the dashed line)")
+    a2.plot(
+        t,
+        octagon_ratios(log) * bound,
+        color="0.35",
+        lw=0.8,
+        alpha=0.7,
+        label="octagon ratio x 3r~ (on D'' at the dashed line)",
+    )
     for s in (1, -1):
-        a2.axhline(s * bound, color=COLORS["octagon"], ls="--", lw=1.0,
-                   label="D'' bound on x, y (3r~)" if s == 1 else None)
+        a2.axhline(
+            s * bound,
+            color=COLORS["octagon"],
+            ls="--",
+            lw=1.0,
+            label="D'' bound on x, y (3r~)" if s == 1 else None,
+        )
     a2.set_ylim(*_symmetric_limits(rel, bound))
     a2.set_ylabel("CoP - base (m)")
-    a2.set_title(f"CoP relative to the base: max octagon ratio {m.max_cop_octagon_ratio:.2f}, "
-                 f"min margin to D {_fmt_m(m.min_support_margin)}", fontsize=9)
+    a2.set_title(
+        f"CoP relative to the base: max octagon ratio {m.max_cop_octagon_ratio:.2f}, "
+        f"min margin to D {_fmt_m(m.min_support_margin)}",
+        fontsize=9,
+    )
     off = body_offset_in_base(log)
     kx, ky = robot.body_reach_x, robot.body_reach_y
     a3.plot(t, off[:, 0], color="tab:blue", lw=1.4, label="c - b, x")
     a3.plot(t, off[:, 1], color="tab:red", lw=1.4, label="c - b, y")
     for s in (1, -1):
-        a3.axhline(s * kx, color=COLORS["H"], ls="--", lw=1.0,
-                   label=f"H bound x (+-{kx:g})" if s == 1 else None)
+        a3.axhline(
+            s * kx,
+            color=COLORS["H"],
+            ls="--",
+            lw=1.0,
+            label=f"H bound x (+-{kx:g})" if s == 1 else None,
+        )
         if ky != kx:
-            a3.axhline(s * ky, color=COLORS["H"], ls=":", lw=1.0,
-                       label=f"H bound y (+-{ky:g})" if s == 1 else None)
+            a3.axhline(
+                s * ky,
+                color=COLORS["H"],
+                ls=":",
+                lw=1.0,
+                label=f"H bound y (+-{ky:g})" if s == 1 else None,
+            )
     a3.set_ylim(*_symmetric_limits(off, max(kx, ky)))
     a3.set_ylabel("c - b, base frame (m)")
     a3.set_xlabel("t (s)")
-    a3.set_title(f"upper body relative to the base: max |c - b| {_fmt_m(m.max_body_offset)}",
-                 fontsize=9)
+    a3.set_title(
+        f"upper body relative to the base: max |c - b| {_fmt_m(m.max_body_offset)}", fontsize=9
+    )
     for ax in axes:
         for when, _text in marks:
             ax.axvline(when, color="0.5", ls=":", lw=1.0)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, ncol=2)
     for when, text in marks:
-        a3.annotate(text, (when, a3.get_ylim()[0]), fontsize=7, color="0.3",
-                    xytext=(3, 3), textcoords="offset points")
+        a3.annotate(
+            text,
+            (when, a3.get_ylim()[0]),
+            fontsize=7,
+            color="0.3",
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
 
 
 def _symmetric_limits(values: np.ndarray, bound: float) -> tuple[float, float]:
@@ -1217,8 +1616,13 @@ def _marks(log: RunLog) -> list[tuple[float, str]]:
     return marks
 
 
-def figure_run(exp: Experiment, log: RunLog, path: FilePath, compare: RunLog | None = None,
-               compare_label: str = "") -> None:
+def figure_run(
+    exp: Experiment,
+    log: RunLog,
+    path: FilePath,
+    compare: RunLog | None = None,
+    compare_label: str = "",
+) -> None:
     """Top view and the three time plots of one run (Figs. 5-9)."""
     Figure = _matplotlib()
     fig = Figure(figsize=(15, 8.2), layout="constrained")
@@ -1231,16 +1635,26 @@ def figure_run(exp: Experiment, log: RunLog, path: FilePath, compare: RunLog | N
     if first_corner(log.scenario) is not None:
         _draw_corner_inset(top, log, compare)
         top.legend(loc="lower left", bbox_to_anchor=(0.02, 0.1), fontsize=8)
-    top.set_title("top view (D and D'' drawn at a few instants; x = CoP, o = upper body)",
-                  fontsize=9)
+    top.set_title(
+        "top view (D and D'' drawn at a few instants; x = CoP, o = upper body)", fontsize=9
+    )
     _draw_time_plots([a1, a2, a3], log, compare, compare_label, _marks(log))
     fig.suptitle(f"{exp.label}. {exp.title} ({log.config.sim.kind} plant)", fontsize=12)
     _save(fig, path)
 
 
 def _unavailable(ax: Any, text: str) -> None:
-    ax.text(0.5, 0.5, text, ha="center", va="center", wrap=True, fontsize=10,
-            transform=ax.transAxes, color="tab:red")
+    ax.text(
+        0.5,
+        0.5,
+        text,
+        ha="center",
+        va="center",
+        wrap=True,
+        fontsize=10,
+        transform=ax.transAxes,
+        color="tab:red",
+    )
     ax.set_xticks([])
     ax.set_yticks([])
 
@@ -1267,40 +1681,67 @@ def figure_zeta(exp: Experiment, r: Results, path: FilePath) -> None:
         z = _zeta_of(s)
         c = lg.columns
         mask = c["t"] <= 1.5 + 1e-9
-        a1.plot(c["t"][mask], (c["base_x"] - c["base_x"][0])[mask] * 1000, color=cmap(z),
-                lw=1.5, label=f"zeta_f={z:g}")
+        a1.plot(
+            c["t"][mask],
+            (c["base_x"] - c["base_x"][0])[mask] * 1000,
+            color=cmap(z),
+            lw=1.5,
+            label=f"zeta_f={z:g}",
+        )
         off = np.hypot(c["body_x"] - c["base_x"], c["body_y"] - c["base_y"])
         a2.plot(c["t"], off * 1000, color=cmap(z), lw=1.5)
-    a1.plot(runs[0][1].columns["t"][:16],
-            (runs[0][1].columns["ref_x"][:16] - runs[0][1].columns["ref_x"][0]) * 1000,
-            "--", color="0.3", lw=1.0, label="reference")
+    a1.plot(
+        runs[0][1].columns["t"][:16],
+        (runs[0][1].columns["ref_x"][:16] - runs[0][1].columns["ref_x"][0]) * 1000,
+        "--",
+        color="0.3",
+        lw=1.0,
+        label="reference",
+    )
     a1.axhline(0.0, color="k", lw=0.8)
     deepest = max(20.0, max(backward_excursion(lg) * 1000 for _, lg in runs))
     a1.set_ylim(-1.5 * deepest, 4.0 * deepest)
     a1.set_xlim(0.0, 1.2)
     a1.set_xlabel("t (s)")
     a1.set_ylabel("base displacement along the reference (mm)")
-    a1.set_title("first 1.2 s, zoomed on the start (asked to go forward at t = 0)",
-                 fontsize=9)
+    a1.set_title("first 1.2 s, zoomed on the start (asked to go forward at t = 0)", fontsize=9)
     a1.legend(fontsize=7, ncol=2)
     a2.set_xlabel("t (s)")
     a2.set_ylabel("|c - b| (mm)")
     a2.set_title("upper-body offset from the base", fontsize=9)
     zs = [_zeta_of(s) for s, _ in runs]
-    a3.plot(zs, [backward_excursion(lg) * 1000 for _, lg in runs], "o-", color="tab:blue",
-            label=f"backward excursion in the first {BACKWARD_WINDOW:g} s")
-    a3.plot(zs, [lg.metrics.max_body_offset * 1000 for _, lg in runs], "s-",
-            color="tab:orange", label="max |c - b|")
-    a3.axhline(BACKWARD_MIN * 1000, color="tab:blue", ls=":", lw=0.8,
-               label=f"'backwards' threshold {BACKWARD_MIN * 1000:g} mm")
+    a3.plot(
+        zs,
+        [backward_excursion(lg) * 1000 for _, lg in runs],
+        "o-",
+        color="tab:blue",
+        label=f"backward excursion in the first {BACKWARD_WINDOW:g} s",
+    )
+    a3.plot(
+        zs,
+        [lg.metrics.max_body_offset * 1000 for _, lg in runs],
+        "s-",
+        color="tab:orange",
+        label="max |c - b|",
+    )
+    a3.axhline(
+        BACKWARD_MIN * 1000,
+        color="tab:blue",
+        ls=":",
+        lw=0.8,
+        label=f"'backwards' threshold {BACKWARD_MIN * 1000:g} mm",
+    )
     a3.set_xlabel("zeta_f")
     a3.set_ylabel("mm")
     a3.set_title("per zeta_f", fontsize=9)
     a3.legend(fontsize=7)
     for ax in (a1, a2, a3):
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"zeta_f sweep with alpha_3 = {LARGE_ALPHA3:g} (Sec. III; straight start of "
-                 "sharp_turn, kinematic plant)", fontsize=12)
+    fig.suptitle(
+        f"zeta_f sweep with alpha_3 = {LARGE_ALPHA3:g} (Sec. III; straight start of "
+        "sharp_turn, kinematic plant)",
+        fontsize=12,
+    )
     _save(fig, path)
 
 
@@ -1310,8 +1751,10 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
     Figure = _matplotlib()
     fig = Figure(figsize=(16, 5.2), layout="constrained")
     a1, a2, a3 = fig.subplots(1, 3)
-    series = ((0.5, "tab:blue", "o", "zeta_f = 0.5 (presets)"),
-              (DIAGNOSTIC_ZETA, "tab:purple", "s", f"zeta_f = {DIAGNOSTIC_ZETA:g} (diagnostic)"))
+    series = (
+        (0.5, "tab:blue", "o", "zeta_f = 0.5 (presets)"),
+        (DIAGNOSTIC_ZETA, "tab:purple", "s", f"zeta_f = {DIAGNOSTIC_ZETA:g} (diagnostic)"),
+    )
     for zeta, color, marker, name in series:
         runs = alpha3_series(r, exp, zeta)
         if not runs:
@@ -1324,12 +1767,25 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
         a1.semilogx(rms, margin, marker + "-", color=color, label=name)
         side = 1 if zeta == 0.5 else -1  # the series' labels on opposite sides
         for a, x, y in zip(alphas, rms, margin, strict=True):
-            a1.annotate(f"{a:g}", (x, y), xytext=(6 * side, -3), textcoords="offset points",
-                        fontsize=7, color=color, ha="left" if side > 0 else "right")
+            a1.annotate(
+                f"{a:g}",
+                (x, y),
+                xytext=(6 * side, -3),
+                textcoords="offset points",
+                fontsize=7,
+                color=color,
+                ha="left" if side > 0 else "right",
+            )
         a2.semilogx(alphas, rms, marker + "-", color=color, label=name)
         a3.semilogx(alphas, overall, marker + "-", color=color, label=f"{name}, whole run")
-        a3.semilogx(alphas, turn, marker + "--", color=color, mfc="none",
-                    label=f"{name}, within {TURN_WINDOW:g} s of the corner")
+        a3.semilogx(
+            alphas,
+            turn,
+            marker + "--",
+            color=color,
+            mfc="none",
+            label=f"{name}, within {TURN_WINDOW:g} s of the corner",
+        )
     a3.set_ylim(-0.05, 1.3)
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
@@ -1344,13 +1800,15 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
     a3.axhline(1.0, color=COLORS["octagon"], ls=":", lw=1.0)
     a3.set_xlabel("alpha_3")
     a3.set_ylabel("max CoP octagon ratio (1 = on D'')")
-    a3.set_title("CoP octagon ratio against alpha_3 (whole run includes the start)",
-                 fontsize=9)
+    a3.set_title("CoP octagon ratio against alpha_3 (whole run includes the start)", fontsize=9)
     for ax in (a1, a2, a3):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("alpha_3 trade-off on sharp_turn (weight set 1 otherwise, kinematic plant; "
-                 "Sec. IV, Fig. 6 text)", fontsize=12)
+    fig.suptitle(
+        "alpha_3 trade-off on sharp_turn (weight set 1 otherwise, kinematic plant; "
+        "Sec. IV, Fig. 6 text)",
+        fontsize=12,
+    )
     _save(fig, path)
 
 
@@ -1375,13 +1833,22 @@ def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
         for lg in (l2, l1):
             if lg.metrics.fell:
                 k = int(np.argmax(lg.columns["fallen"] > 0))
-                ax.plot(lg.columns["base_x"][k], lg.columns["base_y"][k], "*", ms=14,
-                        color="tab:red", label="fell here")
+                ax.plot(
+                    lg.columns["base_x"][k],
+                    lg.columns["base_y"][k],
+                    "*",
+                    ms=14,
+                    color="tab:red",
+                    label="fell here",
+                )
         ax.legend(fontsize=7, loc="lower right")
-        ax.set_title(f"{plant} plant: 2-mass (blue) {_balance_words(l2.metrics)}, min margin "
-                     f"{_fmt_m(l2.metrics.min_support_margin)};\n1-mass (grey) "
-                     f"{_balance_words(l1.metrics)}, min margin "
-                     f"{_fmt_m(l1.metrics.min_support_margin)}", fontsize=9)
+        ax.set_title(
+            f"{plant} plant: 2-mass (blue) {_balance_words(l2.metrics)}, min margin "
+            f"{_fmt_m(l2.metrics.min_support_margin)};\n1-mass (grey) "
+            f"{_balance_words(l1.metrics)}, min margin "
+            f"{_fmt_m(l1.metrics.min_support_margin)}",
+            fontsize=9,
+        )
     am = fig.add_subplot(gs[1, :2])
     ar = fig.add_subplot(gs[1, 2])
     for plant in plants:
@@ -1390,10 +1857,22 @@ def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
             lg = r.get(key)
             if lg is None:
                 continue
-            am.plot(lg.columns["t"], support_margins(lg) * 1000, color=color,
-                    ls=line[plant], lw=1.2, label=labels[key])
-            ar.plot(lg.columns["t"], octagon_ratios(lg), color=color, ls=line[plant],
-                    lw=1.0, label=labels[key])
+            am.plot(
+                lg.columns["t"],
+                support_margins(lg) * 1000,
+                color=color,
+                ls=line[plant],
+                lw=1.2,
+                label=labels[key],
+            )
+            ar.plot(
+                lg.columns["t"],
+                octagon_ratios(lg),
+                color=color,
+                ls=line[plant],
+                lw=1.0,
+                label=labels[key],
+            )
     am.axhline(0.0, color="k", lw=1.0, label="edge of D (tipping)")
     am.set_xlabel("t (s)")
     am.set_ylabel("CoP margin to D (mm)")
@@ -1405,8 +1884,11 @@ def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
     for ax in (am, ar):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=2 if ax is am else 1)
-    fig.suptitle("High speed (1.3 m/s, sharp turns): 1-mass against 2-mass model on three "
-                 "plants (Sec. IV text)", fontsize=12)
+    fig.suptitle(
+        "High speed (1.3 m/s, sharp turns): 1-mass against 2-mass model on three "
+        "plants (Sec. IV text)",
+        fontsize=12,
+    )
     _save(fig, path)
 
 
@@ -1423,22 +1905,37 @@ def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
             _unavailable(ax, gone)
     else:
         lc, lo, uc, uo = (r.logs[k] for k in keys)
-        for lg, unp, color, name in ((lc, uc, "tab:blue", "closed loop"),
-                                     (lo, uo, "tab:red", "open loop")):
+        for lg, unp, color, name in (
+            (lc, uc, "tab:blue", "closed loop"),
+            (lo, uo, "tab:red", "open loop"),
+        ):
             t = lg.columns["t"]
             tag = " (fell)" if lg.metrics.fell else ""
             a0.plot(t, lg.columns["base_y"] * 1000, color=color, lw=1.5, label=f"base, {name}")
-            a0.plot(t, lg.columns["body_y"] * 1000, color=color, lw=1.0, ls="--",
-                    label=f"upper body, {name}")
+            a0.plot(
+                t,
+                lg.columns["body_y"] * 1000,
+                color=color,
+                lw=1.0,
+                ls="--",
+                label=f"upper body, {name}",
+            )
             a1.plot(t, tracking_errors(lg) * 1000, color=color, lw=1.5, label=name + tag)
-            a1.plot(unp.columns["t"], tracking_errors(unp) * 1000, color=color, lw=0.8,
-                    ls="--", label=f"{name}, no pushes")
+            a1.plot(
+                unp.columns["t"],
+                tracking_errors(unp) * 1000,
+                color=color,
+                lw=0.8,
+                ls="--",
+                label=f"{name}, no pushes",
+            )
             dev = push_deviation(lg, unp)
             a2.plot(t[: len(dev)], dev * 1000, color=color, lw=1.5, label=name + tag)
             a3.plot(t, support_margins(lg) * 1000, color=color, lw=1.3, label=name + tag)
         a3.axhline(0.0, color="k", lw=1.0, label="edge of D (tipping)")
-        a0.plot(lc.columns["t"], lc.columns["ref_y"] * 1000, ":", color="0.3", lw=1.0,
-                label="reference")
+        a0.plot(
+            lc.columns["t"], lc.columns["ref_y"] * 1000, ":", color="0.3", lw=1.0, label="reference"
+        )
         a0.set_ylabel("y (mm)")
         a0.set_title("sideways positions (the reference runs along x at y = 0)", fontsize=9)
         for ax in (a0, a1, a2, a3):
@@ -1451,17 +1948,27 @@ def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
             ax.legend(fontsize=7, loc="best")
         for p in lc.scenario.pushes:
             if p.start <= lc.duration:
-                a2.annotate(f"push ({p.force[0]:+g}, {p.force[1]:+g}) N", (p.start, 0),
-                            xytext=(3, 3), textcoords="offset points", fontsize=8)
+                a2.annotate(
+                    f"push ({p.force[0]:+g}, {p.force[1]:+g}) N",
+                    (p.start, 0),
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                    fontsize=8,
+                )
         a1.set_ylabel("|b - B_ref| (mm)")
         a1.set_title("tracking error (dashed: the same run without pushes)", fontsize=9)
         a2.set_ylabel("|b - b without pushes| (mm)")
-        a2.set_title(f"how far the pushes moved the base (dotted: {RECOVERY_TIME:g} s after "
-                     "each push)", fontsize=9)
+        a2.set_title(
+            f"how far the pushes moved the base (dotted: {RECOVERY_TIME:g} s after each push)",
+            fontsize=9,
+        )
         a3.set_ylabel("CoP margin to D (mm)")
         a3.set_title("CoP margin to the support triangle D", fontsize=9)
-    fig.suptitle("Push recovery on the dynamic plant: closed against open loop (Sec. IV text; "
-                 "grey bands: pushes on the upper body)", fontsize=12)
+    fig.suptitle(
+        "Push recovery on the dynamic plant: closed against open loop (Sec. IV text; "
+        "grey bands: pushes on the upper body)",
+        fontsize=12,
+    )
     _save(fig, path)
 
 
@@ -1478,8 +1985,7 @@ def draw_figures(exps: list[Experiment], r: Results, out: FilePath) -> dict[str,
             figure_run(exp, r.logs[keys[0]], target)
         elif exp.key == "fig8":
             if "fig8_open" in r.logs:
-                figure_run(exp, r.logs["fig8_open"], target, r.get("fig8_closed"),
-                           "closed loop")
+                figure_run(exp, r.logs["fig8_open"], target, r.get("fig8_closed"), "closed loop")
             else:
                 figure_missing(exp, _missing(r, ["fig8_open"]) or "not run", target)
         elif exp.key == "zeta_sweep":
@@ -1496,9 +2002,11 @@ def draw_figures(exps: list[Experiment], r: Results, out: FilePath) -> dict[str,
 
 # ----------------------------------------------------------------------------- writing
 
-TABLE_HEADER = ("| experiment | run | preset [overrides] | plant | tracking RMS (m) | "
-                "max error (m) | max CoP octagon ratio | min margin to D (m) | "
-                "max abs(c - b) (m) | QP failures | fell |")
+TABLE_HEADER = (
+    "| experiment | run | preset [overrides] | plant | tracking RMS (m) | "
+    "max error (m) | max CoP octagon ratio | min margin to D (m) | "
+    "max abs(c - b) (m) | QP failures | fell |"
+)
 
 
 def table_rows(exps: list[Experiment], r: Results) -> list[str]:
@@ -1517,12 +2025,12 @@ def table_rows(exps: list[Experiment], r: Results) -> list[str]:
             lines.append(
                 head + f" {m.tracking_rms:.4f} | {m.max_tracking_error:.4f} | "
                 f"{m.max_cop_octagon_ratio:.3f} | {m.min_support_margin:.4f} | "
-                f"{m.max_body_offset:.4f} | {m.qp_failures} | {'yes' if m.fell else 'no'} |")
+                f"{m.max_body_offset:.4f} | {m.qp_failures} | {'yes' if m.fell else 'no'} |"
+            )
     return lines
 
 
-def render_markdown(exps: list[Experiment], r: Results, claims: list[Claim], quick: bool
-                    ) -> str:
+def render_markdown(exps: list[Experiment], r: Results, claims: list[Claim], quick: bool) -> str:
     """The text of report.md."""
     from . import __version__
 
@@ -1555,39 +2063,58 @@ def render_markdown(exps: list[Experiment], r: Results, claims: list[Claim], qui
     for cl in claims:
         mark = {True: "yes", False: "NO", None: "n/a"}[cl.holds]
         lines.append(f"- [{mark}] {cl.key}: {cl.paper}")
-    lines += ["", "## Metrics (one row per run)", "", *table_rows(exps, r), "",
-              "Octagon ratio: 1 on the boundary of D''. Margin to D: signed distance from the "
-              "CoP to the wheel triangle's edges, negative outside (tipping).", ""]
+    lines += [
+        "",
+        "## Metrics (one row per run)",
+        "",
+        *table_rows(exps, r),
+        "",
+        "Octagon ratio: 1 on the boundary of D''. Margin to D: signed distance from the "
+        "CoP to the wheel triangle's edges, negative outside (tipping).",
+        "",
+    ]
     for exp in exps:
-        lines += [f"## {exp.label}: {exp.title}", "", f"The paper: {exp.paper}.", "",
-                  f"![{exp.label}]({exp.figure})", ""]
+        lines += [
+            f"## {exp.label}: {exp.title}",
+            "",
+            f"The paper: {exp.paper}.",
+            "",
+            f"![{exp.label}]({exp.figure})",
+            "",
+        ]
         for cl in claims:
             if cl.experiment == exp.key:
                 lines += [cl.sentence(), ""]
     return "\n".join(lines).rstrip() + "\n"
 
 
-def metrics_record(exps: list[Experiment], r: Results, claims: list[Claim], quick: bool
-                   ) -> dict:
+def metrics_record(exps: list[Experiment], r: Results, claims: list[Claim], quick: bool) -> dict:
     """metrics.json: runs (spec, metrics or why missing) and claims."""
     runs = {}
     for exp in exps:
         for spec in exp.runs:
             log = r.get(spec.key)
-            entry: dict[str, Any] = {"experiment": exp.key, "label": spec.label,
-                                     "preset": spec.preset, "scenario": spec.scenario,
-                                     "overrides": list(spec.overrides),
-                                     "no_pushes": spec.no_pushes,
-                                     "plant": spec.config().sim.kind,
-                                     "duration": None if log is None else log.duration}
+            entry: dict[str, Any] = {
+                "experiment": exp.key,
+                "label": spec.label,
+                "preset": spec.preset,
+                "scenario": spec.scenario,
+                "overrides": list(spec.overrides),
+                "no_pushes": spec.no_pushes,
+                "plant": spec.config().sim.kind,
+                "duration": None if log is None else log.duration,
+            }
             if log is None:
                 entry["missing"] = r.missing.get(spec.key, "not run")
             else:
                 entry["metrics"] = _jsonable(log.metrics.as_dict())
             runs[spec.key] = entry
-    return {"quick": quick, "runs": runs,
-            "claims": [dataclasses.asdict(cl) for cl in claims],
-            "figures": {e.key: e.figure for e in exps}}
+    return {
+        "quick": quick,
+        "runs": runs,
+        "claims": [dataclasses.asdict(cl) for cl in claims],
+        "figures": {e.key: e.figure for e in exps},
+    }
 
 
 def _jsonable(d: dict) -> dict:
@@ -1613,8 +2140,9 @@ class Report:
     experiments: list[Experiment]
 
 
-def make_report(out: str | FilePath, quick: bool = False, progress: bool = True,
-                keep_csv: bool = True) -> Report:
+def make_report(
+    out: str | FilePath, quick: bool = False, progress: bool = True, keep_csv: bool = True
+) -> Report:
     """Run every experiment and write the report into ``out`` (created if needed).
 
     Returns:
@@ -1633,9 +2161,10 @@ def make_report(out: str | FilePath, quick: bool = False, progress: bool = True,
     figures = draw_figures(exps, results, folder)
     files = [folder / name for name in figures.values()]
     atomic_write_text(folder / "report.md", render_markdown(exps, results, claims, quick))
-    atomic_write_text(folder / "metrics.json",
-                      json.dumps(metrics_record(exps, results, claims, quick), indent=1,
-                                 allow_nan=False) + "\n")
+    atomic_write_text(
+        folder / "metrics.json",
+        json.dumps(metrics_record(exps, results, claims, quick), indent=1, allow_nan=False) + "\n",
+    )
     files += [folder / "report.md", folder / "metrics.json"]
     if keep_csv:
         files += [runs_dir / f"{key}.csv" for key in results.logs]
@@ -1644,12 +2173,20 @@ def make_report(out: str | FilePath, quick: bool = False, progress: bool = True,
 
 # ----------------------------------------------------------------------------- CLI
 
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``pepper-mpc report`` options."""
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="folder for report.md, the PNG figures, metrics.json, runs/")
-    parser.add_argument("--quick", action="store_true",
-                        help="shorter runs and 3-point sweeps (for tests and a first look)")
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="folder for report.md, the PNG figures, metrics.json, runs/",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="shorter runs and 3-point sweeps (for tests and a first look)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-csv", action="store_true", help="do not write runs/*.csv")
 
@@ -1658,22 +2195,41 @@ def run(args: argparse.Namespace) -> int:
     """Make the report; print where it is and the claims' tally. Exit 0 (2 without
     matplotlib, checked before any run)."""
     if importlib.util.find_spec("matplotlib") is None:
-        print("pepper-mpc: error: the report's figures need matplotlib: "
-              "pip install 'pepper-mpc[report]'", file=sys.stderr)
+        print(
+            "pepper-mpc: error: the report's figures need matplotlib: "
+            "pip install 'pepper-mpc[report]'",
+            file=sys.stderr,
+        )
         return 2
-    report = make_report(args.out, quick=args.quick, progress=not args.no_progress,
-                         keep_csv=not args.no_csv)
+    report = make_report(
+        args.out, quick=args.quick, progress=not args.no_progress, keep_csv=not args.no_csv
+    )
     tally = {True: 0, False: 0, None: 0}
     for cl in report.claims:
         tally[cl.holds] += 1
-    print(f"{report.out / 'report.md'}: {tally[True]} claims reproduced, {tally[False]} not "
-          f"reproduced, {tally[None]} not checked; {len(report.results.logs)} runs, "
-          f"{len(report.results.missing)} not run")
+    print(
+        f"{report.out / 'report.md'}: {tally[True]} claims reproduced, {tally[False]} not "
+        f"reproduced, {tally[None]} not checked; {len(report.results.logs)} runs, "
+        f"{len(report.results.missing)} not run"
+    )
     return 0
 
 
 __all__ = [
-    "Claim", "Experiment", "Report", "Results", "RunSpec", "add_arguments", "all_claims",
-    "backward_excursion", "curves", "dynamic_available", "experiments", "first_corner",
-    "make_report", "run", "run_experiments", "turn_behaviour",
+    "Claim",
+    "Experiment",
+    "Report",
+    "Results",
+    "RunSpec",
+    "add_arguments",
+    "all_claims",
+    "backward_excursion",
+    "curves",
+    "dynamic_available",
+    "experiments",
+    "first_corner",
+    "make_report",
+    "run",
+    "run_experiments",
+    "turn_behaviour",
 ]

@@ -32,9 +32,26 @@ from .sim import PlantState, Simulator, make_simulator
 
 #: The CSV contract (other tools rely on it exactly); extra columns only after these.
 CSV_COLUMNS = (
-    "t", "ref_x", "ref_y", "ref_vx", "ref_vy", "base_x", "base_y", "base_yaw", "base_vx",
-    "base_vy", "base_ax", "base_ay", "body_x", "body_y", "cop_x", "cop_y", "tilt", "fallen",
-    "qp_status", "solve_us",
+    "t",
+    "ref_x",
+    "ref_y",
+    "ref_vx",
+    "ref_vy",
+    "base_x",
+    "base_y",
+    "base_yaw",
+    "base_vx",
+    "base_vy",
+    "base_ax",
+    "base_ay",
+    "body_x",
+    "body_y",
+    "cop_x",
+    "cop_y",
+    "tilt",
+    "fallen",
+    "qp_status",
+    "solve_us",
 )
 #: Extra columns, after the contract's.
 EXTRA_COLUMNS = ("body_vx", "body_vy", "push_fx", "push_fy", "qp_iterations")
@@ -104,15 +121,37 @@ def csv_text(columns: dict[str, np.ndarray]) -> str:
     return out.getvalue()
 
 
-def row_values(t: float, ref_pos: np.ndarray, ref_vel: np.ndarray, truth: PlantState,
-               plan: Plan) -> list:
+def row_values(
+    t: float, ref_pos: np.ndarray, ref_vel: np.ndarray, truth: PlantState, plan: Plan
+) -> list:
     """One row in :data:`COLUMNS` order."""
     b, c = truth.base, truth.body
     return [
-        t, ref_pos[0], ref_pos[1], ref_vel[0], ref_vel[1], b[0, 0], b[0, 1], truth.yaw,
-        b[1, 0], b[1, 1], b[2, 0], b[2, 1], c[0, 0], c[0, 1], truth.cop[0], truth.cop[1],
-        truth.tilt, int(truth.fallen), plan.status, plan.solve_time * 1e6,
-        c[1, 0], c[1, 1], truth.push_force[0], truth.push_force[1], plan.iterations,
+        t,
+        ref_pos[0],
+        ref_pos[1],
+        ref_vel[0],
+        ref_vel[1],
+        b[0, 0],
+        b[0, 1],
+        truth.yaw,
+        b[1, 0],
+        b[1, 1],
+        b[2, 0],
+        b[2, 1],
+        c[0, 0],
+        c[0, 1],
+        truth.cop[0],
+        truth.cop[1],
+        truth.tilt,
+        int(truth.fallen),
+        plan.status,
+        plan.solve_time * 1e6,
+        c[1, 0],
+        c[1, 1],
+        truth.push_force[0],
+        truth.push_force[1],
+        plan.iterations,
     ]
 
 
@@ -120,9 +159,14 @@ class Run:
     """A run in progress; :meth:`rows` yields one row (list in :data:`COLUMNS` order) per
     period and feeds :attr:`metrics`."""
 
-    def __init__(self, config: Config, scenario: Scenario, duration: float | None = None,
-                 simulator: Simulator | None = None, controller: Controller | None = None
-                 ) -> None:
+    def __init__(
+        self,
+        config: Config,
+        scenario: Scenario,
+        duration: float | None = None,
+        simulator: Simulator | None = None,
+        controller: Controller | None = None,
+    ) -> None:
         self.config = config
         self.scenario = scenario
         self.duration = float(scenario.duration if duration is None else duration)
@@ -147,16 +191,29 @@ class Run:
             window = path.window(t, N, T)
             plan = self.controller.step(self.simulator.measure(), window)
             row = row_values(t, window.position, window.velocity, truth, plan)
-            self.metrics.add(window.position, truth.base[0], truth.yaw, truth.body[0],
-                             truth.cop, plan.status, row[19], truth.fallen)
+            self.metrics.add(
+                window.position,
+                truth.base[0],
+                truth.yaw,
+                truth.body[0],
+                truth.cop,
+                plan.status,
+                row[19],
+                truth.fallen,
+            )
             yield row
             if k + 1 < self.periods:
                 self.simulator.step(plan.command)
 
 
-def simulate(config: Config, scenario: Scenario, duration: float | None = None,
-             csv_path: str | Path | None = None, keep: bool = True,
-             progress: Callable[[int, int], None] | None = None) -> RunLog:
+def simulate(
+    config: Config,
+    scenario: Scenario,
+    duration: float | None = None,
+    csv_path: str | Path | None = None,
+    keep: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunLog:
     """Run ``scenario`` under ``config`` for ``duration`` s (default: the scenario's).
 
     Args:

@@ -59,14 +59,16 @@ class QPBackend(ABC):
         """Solve with this period's vectors; shapes are checked before the backend sees them
         (piqp silently corrupts its workspace on a wrong size)."""
         if g.shape != (self.n,) or lo.shape != (self.m,) or hi.shape != (self.m,):
-            raise ValueError(f"expected g ({self.n},), bounds ({self.m},); got "
-                             f"{g.shape}, {lo.shape}, {hi.shape}")
+            raise ValueError(
+                f"expected g ({self.n},), bounds ({self.m},); got {g.shape}, {lo.shape}, {hi.shape}"
+            )
         start = time.perf_counter()
         try:
             x, status, iterations = self._solve(g, lo, hi)
         except Exception as exc:  # a backend's own error becomes a status, never a crash
-            return SolveResult(None, f"failed: {type(exc).__name__}", 0,
-                               time.perf_counter() - start)
+            return SolveResult(
+                None, f"failed: {type(exc).__name__}", 0, time.perf_counter() - start
+            )
         elapsed = time.perf_counter() - start
         # count_nonzero: the cheapest "all finite" (np.all has a Python wrapper).
         if x is not None and np.count_nonzero(np.isfinite(x)) != x.size:
@@ -74,8 +76,9 @@ class QPBackend(ABC):
         return SolveResult(x, status, iterations, elapsed)
 
     @abstractmethod
-    def _solve(self, g: np.ndarray, lo: np.ndarray, hi: np.ndarray
-               ) -> tuple[np.ndarray | None, str, int]:
+    def _solve(
+        self, g: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray | None, str, int]:
         """Backend-specific solve: (x copy or None, status, iterations)."""
 
     @abstractmethod
@@ -88,8 +91,14 @@ class PiqpBackend(QPBackend):
 
     name = "piqp"
 
-    def __init__(self, H: np.ndarray, A: np.ndarray, preconditioner_iter: int = 0,
-                 eps_abs: float = 1e-9, eps_rel: float = 1e-12) -> None:
+    def __init__(
+        self,
+        H: np.ndarray,
+        A: np.ndarray,
+        preconditioner_iter: int = 0,
+        eps_abs: float = 1e-9,
+        eps_rel: float = 1e-12,
+    ) -> None:
         super().__init__(H, A)
         import piqp
 
@@ -168,7 +177,8 @@ class DaqpBackend(QPBackend):
             return np.array(x, dtype=float), SOLVED, iterations
         # daqp exit flags: -1 infeasible, -2 cycling, -3 unbounded, -4 iteration limit.
         label = {-1: "infeasible", -2: "numerics", -3: "numerics", -4: "max_iter"}.get(
-            exitflag, f"failed: daqp exitflag {exitflag}")
+            exitflag, f"failed: daqp exitflag {exitflag}"
+        )
         return None, label, iterations
 
     def update_constraints(self, A):
@@ -193,5 +203,6 @@ def make_backend(name: str, H: np.ndarray, A: np.ndarray) -> QPBackend:
         raise SolverUnavailableError(f"unknown QP solver {name!r} (known: {', '.join(BACKENDS)})")
     if importlib.util.find_spec(name) is None:
         raise SolverUnavailableError(
-            f"QP solver {name!r} is not installed (pip install 'pepper-mpc[{name}]')")
+            f"QP solver {name!r} is not installed (pip install 'pepper-mpc[{name}]')"
+        )
     return BACKENDS[name](H, A)

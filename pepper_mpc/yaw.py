@@ -21,8 +21,7 @@ def wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def desired_headings(velocities: np.ndarray, current: float, min_speed: float = 1e-3
-                     ) -> np.ndarray:
+def desired_headings(velocities: np.ndarray, current: float, min_speed: float = 1e-3) -> np.ndarray:
     """Heading of each reference velocity (N, 2), unwrapped to stay continuous from
     ``current``; where the reference stops, the previous heading is kept."""
     out = np.empty(len(velocities))
@@ -34,8 +33,9 @@ def desired_headings(velocities: np.ndarray, current: float, min_speed: float = 
     return out
 
 
-def plan_yaw(yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: float,
-             acc_max: float) -> tuple[np.ndarray, np.ndarray]:
+def plan_yaw(
+    yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: float, acc_max: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Yaw (N,) and yaw acceleration (N,) over the horizon toward ``desired`` (N,).
 
     Each period aims at the end rate ``v`` from which braking at ``acc_max`` stops exactly

@@ -24,9 +24,17 @@ def rng() -> np.random.Generator:
 
 #: Debian's Chromium (never ``playwright install``) and the flags checked on this machine.
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
 #: CI sets PEPPER_MPC_REQUIRE_BROWSER=1: a missing browser then fails instead of skipping.
 BROWSER_REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
 

@@ -68,8 +68,9 @@ def test_snapshot_matches_independent_rollout() -> None:
         session.step_once()
     config = dataclasses.replace(default_config(), path=STRAIGHT)
     expected = _rollout([config] * 30, Path.from_config(STRAIGHT), 30)
-    bases = np.array([[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]]
-                      for r in session.main.rows])
+    bases = np.array(
+        [[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]] for r in session.main.rows]
+    )
     np.testing.assert_allclose(bases, expected, atol=1e-12)
     snap = session.snapshot()
     assert snap.time == pytest.approx(3.0)
@@ -90,8 +91,9 @@ def test_weight_change_applies_at_the_next_period() -> None:
     base = dataclasses.replace(default_config(), path=STRAIGHT)
     changed = dataclasses.replace(base, weights=dataclasses.replace(base.weights, alpha3=5e4))
     expected = _rollout([base] * 10 + [changed] * 10, Path.from_config(STRAIGHT), 20)
-    bases = np.array([[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]]
-                      for r in session.main.rows])
+    bases = np.array(
+        [[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]] for r in session.main.rows]
+    )
     np.testing.assert_allclose(bases, expected, atol=1e-12)
     # And the change did matter (5e4 vs 1 moves the robot differently), by > 1 um.
     unchanged = _rollout([base] * 20, Path.from_config(STRAIGHT), 20)
@@ -139,8 +141,9 @@ def test_loop_survives_failing_solver(monkeypatch: pytest.MonkeyPatch) -> None:
         session.step_once()
     controller = session.main.controller
     controller.shortcut = False  # make every period call the backend
-    monkeypatch.setattr(controller.backend, "solve",
-                        lambda g, lo, hi: SolveResult(None, "numerics", 0, 0.0))
+    monkeypatch.setattr(
+        controller.backend, "solve", lambda g, lo, hi: SolveResult(None, "numerics", 0, 0.0)
+    )
     for _ in range(5):
         session.step_once()
     statuses = [r[COLUMNS.index("qp_status")] for r in session.main.rows]
@@ -178,8 +181,11 @@ def test_loop_thread_plays_and_survives_failures(monkeypatch: pytest.MonkeyPatch
         deadline = time.monotonic() + 10.0
         while session.snapshot().time < 1.0 and time.monotonic() < deadline:
             time.sleep(0.02)
-        monkeypatch.setattr(session.main.controller, "step",
-                            lambda m, w: (_ for _ in ()).throw(RuntimeError("boom")))
+        monkeypatch.setattr(
+            session.main.controller,
+            "step",
+            lambda m, w: (_ for _ in ()).throw(RuntimeError("boom")),
+        )
         t0 = session.snapshot().time
         while session.snapshot().time < t0 + 1.0 and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -187,8 +193,9 @@ def test_loop_thread_plays_and_survives_failures(monkeypatch: pytest.MonkeyPatch
         assert session.snapshot().main.numbers["errors"] > 0
         assert session._thread is not None and session._thread.is_alive()
         session.update_config({"weights": {"alpha3": 100.0}})
-        while session.main.controller.config.weights.alpha3 != 100.0 and \
-                time.monotonic() < deadline:
+        while (
+            session.main.controller.config.weights.alpha3 != 100.0 and time.monotonic() < deadline
+        ):
             time.sleep(0.01)
         assert session.main.controller.config.weights.alpha3 == 100.0
         assert len(session.latencies) >= 1
@@ -228,8 +235,9 @@ def test_snapshot_shapes_come_from_geometry() -> None:
     np.testing.assert_allclose(view.triangle, triangle_vertices(view.pose.base, view.pose.yaw, r))
     np.testing.assert_allclose(view.octagon, view.pose.base + octagon_vertices(r))
     # D'' is in world axes: its first vertex is (3r~, -r~) from b whatever the yaw.
-    np.testing.assert_allclose(view.octagon[0] - view.pose.base,
-                               [3 * r / np.sqrt(10), -r / np.sqrt(10)])
+    np.testing.assert_allclose(
+        view.octagon[0] - view.pose.base, [3 * r / np.sqrt(10), -r / np.sqrt(10)]
+    )
     assert view.rectangle.shape == (4, 2) and view.circle.shape[1] == 2
     assert 0.0 <= view.cop_ratio <= 1.0 + 1e-9
 
@@ -257,8 +265,9 @@ def test_pose_lerp() -> None:
     a = Pose(np.zeros(2), np.zeros(2), 0.0, np.zeros(2), 0.0, -1)
     b = Pose(np.ones(2), np.full(2, 2.0), 1.0, np.full(2, 3.0), 0.0, -1)
     m = a.lerp(b, 0.25)
-    np.testing.assert_allclose([*m.base, *m.body, m.yaw, *m.cop],
-                               [0.25, 0.25, 0.5, 0.5, 0.25, 0.75, 0.75])
+    np.testing.assert_allclose(
+        [*m.base, *m.body, m.yaw, *m.cop], [0.25, 0.25, 0.5, 0.5, 0.25, 0.75, 0.75]
+    )
 
 
 def test_histories_are_bounded() -> None:
@@ -282,8 +291,9 @@ def test_csv_uses_the_command_line_format() -> None:
     assert len(lines) == 1 + 13  # rows for t = 0 .. 1.2 s
     last = dict(zip(COLUMNS, lines[-1].split(","), strict=True))
     assert float(last["t"]) == pytest.approx(1.2)
-    assert float(last["base_x"]) == pytest.approx(session.main.rows[-1][COLUMNS.index("base_x")],
-                                                  rel=1e-9)
+    assert float(last["base_x"]) == pytest.approx(
+        session.main.rows[-1][COLUMNS.index("base_x")], rel=1e-9
+    )
     assert last["qp_status"] == "solved"
 
 
@@ -326,8 +336,9 @@ def test_preset_without_path_keeps_the_current_path() -> None:
 def test_open_loop_weight_change_continues_the_prediction() -> None:
     """In open loop the retuned controller keeps feeding back its own prediction."""
     config = dataclasses.replace(default_config(), path=STRAIGHT)
-    config = dataclasses.replace(config, controller=dataclasses.replace(config.controller,
-                                                                        loop="open"))
+    config = dataclasses.replace(
+        config, controller=dataclasses.replace(config.controller, loop="open")
+    )
     session = Session(config, playing=False)
     for _ in range(10):
         session.step_once()
@@ -341,8 +352,9 @@ def test_open_loop_weight_change_continues_the_prediction() -> None:
     controller, s, bases = Controller(config), 0.0, [np.zeros(2)]
     for k in range(20):
         if k == 10:
-            changed = dataclasses.replace(config, weights=dataclasses.replace(config.weights,
-                                                                              alpha2=1.0))
+            changed = dataclasses.replace(
+                config, weights=dataclasses.replace(config.weights, alpha2=1.0)
+            )
             new = controller.retuned(changed)
             new.continue_from(controller)
             controller = new
@@ -350,13 +362,16 @@ def test_open_loop_weight_change_continues_the_prediction() -> None:
         sim.step(plan.command)
         s += 0.05
         bases.append(sim.truth().base[0].copy())
-    got = np.array([[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]]
-                    for r in session.main.rows])
+    got = np.array(
+        [[r[COLUMNS.index("base_x")], r[COLUMNS.index("base_y")]] for r in session.main.rows]
+    )
     np.testing.assert_allclose(got, np.array(bases), atol=1e-12)
 
 
-@pytest.mark.skipif(not __import__("app.backend").backend.dynamic_available(),
-                    reason="the dynamic plant is not installed")
+@pytest.mark.skipif(
+    not __import__("app.backend").backend.dynamic_available(),
+    reason="the dynamic plant is not installed",
+)
 def test_push_on_the_dynamic_plant_tips_and_fells_the_robot() -> None:
     config = dataclasses.replace(default_config(), path=STRAIGHT)
     session = Session(config, playing=False)

@@ -27,8 +27,9 @@ class _Running:
 
         from app.cli import Dashboard
 
-        config = default_config() if path is None else dataclasses.replace(default_config(),
-                                                                            path=path)
+        config = (
+            default_config() if path is None else dataclasses.replace(default_config(), path=path)
+        )
         self.dash = Dashboard("127.0.0.1", 0, presets, config, "default", playing=False)
         self.dash.start()
         self.dash.start_frame_thread()
@@ -54,11 +55,12 @@ def page(browser, running):
     context.set_default_timeout(60_000)  # a loaded CI machine renders WebGL in software
     pg = context.new_page()
     pg.goto(running.url)
-    pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')",
-                         timeout=60_000)
-    pg.wait_for_function("() => window.__viserMutable && "
-                         "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
-                         timeout=60_000)
+    pg.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=60_000)
+    pg.wait_for_function(
+        "() => window.__viserMutable && "
+        "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
+        timeout=60_000,
+    )
     yield pg
     context.close()
 
@@ -79,8 +81,10 @@ def _input_id(page, label: str) -> str:
 
 
 def _robot_xy(page) -> np.ndarray:
-    xy = page.evaluate("() => { const n = window.__viserMutable.nodeRefFromName['/robot'];"
-                       " return [n.position.x, n.position.y]; }")
+    xy = page.evaluate(
+        "() => { const n = window.__viserMutable.nodeRefFromName['/robot'];"
+        " return [n.position.x, n.position.y]; }"
+    )
     return np.array(xy, dtype=float)
 
 
@@ -104,14 +108,17 @@ def test_drawn_robot_moves_while_playing(page, running) -> None:
     running.dash.session.set_sim_speed(4.0)
     page.get_by_role("button", name="Play").click()
     assert _wait(lambda: running.dash.session.playing)
-    assert _wait(lambda: np.linalg.norm(_robot_xy(page) - start) > 0.3), \
+    assert _wait(lambda: np.linalg.norm(_robot_xy(page) - start) > 0.3), (
         f"the robot stayed at {start}"
+    )
 
 
 def test_saving_a_preset_writes_the_file(page, running) -> None:
     # A text input's id is not its label's "for": take the input of the label's row.
-    name_input = page.locator("xpath=//label[text()='preset name']/ancestor::div"
-                              "[contains(@class, 'mantine-Flex-root')][1]//input")
+    name_input = page.locator(
+        "xpath=//label[text()='preset name']/ancestor::div"
+        "[contains(@class, 'mantine-Flex-root')][1]//input"
+    )
     name_input.fill("from_browser")
     name_input.press("Enter")
     page.get_by_role("button", name="Save preset").click()
@@ -144,14 +151,16 @@ def test_clicks_on_the_ground_add_waypoints_and_the_robot_follows(page, running)
     for fx, fy in ((0.5, 0.5), (0.44, 0.6)):
         page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
         time.sleep(0.3)
-    assert _wait(lambda: len(session.desired_config().path.waypoints) == 3), \
+    assert _wait(lambda: len(session.desired_config().path.waypoints) == 3), (
         session.desired_config().path.waypoints
+    )
     target = np.array(session.desired_config().path.waypoints[1])
     start = _robot_xy(page)
     session.set_sim_speed(4.0)
     session.play()
-    assert _wait(lambda: np.linalg.norm(_robot_xy(page) - target)
-                 < np.linalg.norm(start - target) - 0.3), (start, target, _robot_xy(page))
+    assert _wait(
+        lambda: np.linalg.norm(_robot_xy(page) - target) < np.linalg.norm(start - target) - 0.3
+    ), (start, target, _robot_xy(page))
 
 
 def test_csv_download(page, running) -> None:

@@ -38,12 +38,17 @@ def _run(session: Session, periods: int) -> None:
 
 # ----------------------------------------------------------------------------- drawing
 
+
 def test_add_undo_close_move_clear() -> None:
     session = _session()
     session.add_waypoint((2.0, 1.0))
     session.add_waypoint((0.0, 1.0))
-    assert session.desired_config().path.waypoints == ((0.0, 0.0), (2.0, 0.0), (2.0, 1.0),
-                                                       (0.0, 1.0))
+    assert session.desired_config().path.waypoints == (
+        (0.0, 0.0),
+        (2.0, 0.0),
+        (2.0, 1.0),
+        (0.0, 1.0),
+    )
     session.undo_waypoint()
     assert session.desired_config().path.waypoints[-1] == (2.0, 1.0)
     session.close_path(True)
@@ -90,6 +95,7 @@ def test_robot_follows_a_drawn_path() -> None:
 
 # ----------------------------------------------------------------------------- continuity
 
+
 def test_speed_change_keeps_the_reference_point() -> None:
     session = _session()
     _run(session, 6)  # s = 0.3 m
@@ -119,8 +125,7 @@ def test_path_edit_restarts_at_the_projection() -> None:
     np.testing.assert_allclose(_ref(session), expected, atol=1e-12)
     # The nearest point of the new path: at |v x d| / |d| from the old one (hand calculation,
     # v = (0.4, -0.4) from the new first waypoint, d = (2, -0.4) along the new segment).
-    assert np.linalg.norm(_ref(session) - before) == pytest.approx(0.64 / np.sqrt(4.16),
-                                                                   abs=1e-12)
+    assert np.linalg.norm(_ref(session) - before) == pytest.approx(0.64 / np.sqrt(4.16), abs=1e-12)
 
 
 def test_closing_a_finished_path_laps() -> None:
@@ -135,6 +140,7 @@ def test_closing_a_finished_path_laps() -> None:
 
 # ----------------------------------------------------------------------------- export
 
+
 def test_path_export_reproduces_headless(tmp_path: FilePath) -> None:
     session = _session()
     session.set_path([[0.0, 0.0], [1.0, 0.0], [1.0, 0.8]], closed=False, speed=0.4)
@@ -144,8 +150,22 @@ def test_path_export_reproduces_headless(tmp_path: FilePath) -> None:
     np.testing.assert_allclose(scenario.path.waypoints, [[0, 0], [1, 0], [1, 0.8]])
     assert scenario.path.speed == 0.4 and not scenario.path.closed
     out = tmp_path / "run.csv"
-    assert cli_main(["run", "--preset", "default", "--path", str(file), "--duration", "1",
-                     "--out", str(out)]) == 0
+    assert (
+        cli_main(
+            [
+                "run",
+                "--preset",
+                "default",
+                "--path",
+                str(file),
+                "--duration",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     header = out.read_text().splitlines()[0].split(",")
     assert header == list(COLUMNS)
     # The headless run and the dashboard agree period by period (same path, same preset).
@@ -162,6 +182,7 @@ def test_path_export_reproduces_headless(tmp_path: FilePath) -> None:
 
 # ----------------------------------------------------------------------------- compare
 
+
 def test_ghost_with_the_same_preset_matches_the_main_lane() -> None:
     session = _session()
     _run(session, 5)
@@ -170,8 +191,11 @@ def test_ghost_with_the_same_preset_matches_the_main_lane() -> None:
     main, ghost = session.main.rows, session.ghost.rows
     assert len(main) == len(ghost)
     ix = [COLUMNS.index(c) for c in ("t", "base_x", "base_y", "cop_x", "body_y")]
-    np.testing.assert_allclose(np.array([[r[i] for i in ix] for r in ghost]),
-                               np.array([[r[i] for i in ix] for r in main]), atol=1e-12)
+    np.testing.assert_allclose(
+        np.array([[r[i] for i in ix] for r in ghost]),
+        np.array([[r[i] for i in ix] for r in main]),
+        atol=1e-12,
+    )
 
 
 def test_ghost_with_another_preset_differs_and_takes_changes() -> None:
@@ -203,8 +227,9 @@ def test_ghost_with_another_preset_differs_and_takes_changes() -> None:
 
 def test_ghost_with_another_period_keeps_time() -> None:
     session = _session()
-    fast = dataclasses.replace(default_config(), controller=dataclasses.replace(
-        default_config().controller, period=0.05))
+    fast = dataclasses.replace(
+        default_config(), controller=dataclasses.replace(default_config().controller, period=0.05)
+    )
     session.set_compare(fast, preset="fast")
     _run(session, 10)
     assert session.ghost.t == pytest.approx(session.main.t)

@@ -31,16 +31,33 @@ def store(tmp_path: Path) -> PresetStore:
     return PresetStore(tmp_path / "presets")
 
 
-@pytest.mark.parametrize("name", ["", "   ", "..", "../x", "a/b", "/etc/passwd", "a\\b",
-                                  "x\x00y", ".hidden", "-x", "a" * (MAX_NAME_LENGTH + 1),
-                                  "C:x", "a..b", "semi;colon"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "",
+        "   ",
+        "..",
+        "../x",
+        "a/b",
+        "/etc/passwd",
+        "a\\b",
+        "x\x00y",
+        ".hidden",
+        "-x",
+        "a" * (MAX_NAME_LENGTH + 1),
+        "C:x",
+        "a..b",
+        "semi;colon",
+    ],
+)
 def test_bad_names_are_refused(name: str) -> None:
     with pytest.raises(ConfigError):
         validate_name(name)
 
 
-@pytest.mark.parametrize("name,clean", [("mine", "mine"), (" set 2 ", "set 2"),
-                                        ("a.b_c-d", "a.b_c-d"), ("x.yaml", "x")])
+@pytest.mark.parametrize(
+    "name,clean", [("mine", "mine"), (" set 2 ", "set 2"), ("a.b_c-d", "a.b_c-d"), ("x.yaml", "x")]
+)
 def test_good_names(name: str, clean: str) -> None:
     assert validate_name(name) == clean
 
@@ -48,8 +65,7 @@ def test_good_names(name: str, clean: str) -> None:
 def test_save_and_load_round_trip_with_path(store: PresetStore) -> None:
     path = PathConfig(waypoints=((0.0, 0.0), (1.0, 0.5), (2.0, -0.25)), speed=0.7, closed=True)
     config = dataclasses.replace(default_config(), path=path)
-    config = dataclasses.replace(config, weights=dataclasses.replace(config.weights,
-                                                                     alpha3=123.0))
+    config = dataclasses.replace(config, weights=dataclasses.replace(config.weights, alpha3=123.0))
     file = store.save("mine", config)
     assert file == store.user_dir / "mine.yaml"
     assert load_config(file) == config  # the library validates what was written
@@ -63,8 +79,7 @@ def test_overwrite_needs_confirmation(store: PresetStore) -> None:
     config = default_config()
     store.save("mine", config)
     before = (store.user_dir / "mine.yaml").read_bytes()
-    changed = dataclasses.replace(config, weights=dataclasses.replace(config.weights,
-                                                                      alpha1=2.0))
+    changed = dataclasses.replace(config, weights=dataclasses.replace(config.weights, alpha1=2.0))
     with pytest.raises(PresetExistsError):
         store.save("mine", changed)
     assert (store.user_dir / "mine.yaml").read_bytes() == before
@@ -103,8 +118,7 @@ def test_bad_user_file_is_listed_but_refused(store: PresetStore) -> None:
 
 def test_session_preset_keeps_its_drawn_path(store: PresetStore) -> None:
     """A drawn path saved with a preset comes back when the preset is loaded."""
-    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH),
-                      playing=False)
+    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH), playing=False)
     session.set_path([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]], closed=False)
     session.step_once()
     store.save("drawn", session.desired_config())

@@ -74,16 +74,21 @@ def _wait(predicate, timeout: float = 15.0, step: float = 0.02) -> bool:
 
 # ----------------------------------------------------------------------------- browser
 
+
 def _open_page(browser, url: str, downloads: bool = False):
-    context = browser.new_context(viewport={"width": 1200, "height": 800},
-                                  accept_downloads=downloads)
+    context = browser.new_context(
+        viewport={"width": 1200, "height": 800}, accept_downloads=downloads
+    )
     page = context.new_page()
     page.goto(url)
-    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')",
-                           timeout=30_000)
-    page.wait_for_function("() => window.__viserMutable && "
-                           "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
-                           timeout=30_000)
+    page.wait_for_function(
+        "() => !document.body.innerText.includes('Connecting...')", timeout=30_000
+    )
+    page.wait_for_function(
+        "() => window.__viserMutable && "
+        "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
+        timeout=30_000,
+    )
     return page
 
 
@@ -94,9 +99,13 @@ def _slider(page, label: str):
 
 
 def _robot_xy(page) -> np.ndarray:
-    return np.array(page.evaluate(
-        "() => { const n = window.__viserMutable.nodeRefFromName['/robot'];"
-        " return [n.position.x, n.position.y]; }"), dtype=float)
+    return np.array(
+        page.evaluate(
+            "() => { const n = window.__viserMutable.nodeRefFromName['/robot'];"
+            " return [n.position.x, n.position.y]; }"
+        ),
+        dtype=float,
+    )
 
 
 class _Running:
@@ -105,8 +114,7 @@ class _Running:
     def __init__(self, presets: Path, playing: bool = False) -> None:
         from app.cli import Dashboard
 
-        self.dash = Dashboard("127.0.0.1", 0, presets, default_config(), "default",
-                              playing=playing)
+        self.dash = Dashboard("127.0.0.1", 0, presets, default_config(), "default", playing=playing)
         self.frame_errors: list[BaseException] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._frames, daemon=True)
@@ -150,9 +158,11 @@ def thread_errors(monkeypatch: pytest.MonkeyPatch) -> list:
 
 # ----------------------------------------------------------------------------- long run
 
+
 @pytest.mark.browser
 def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
-        browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, thread_errors) -> None:
+    browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, thread_errors
+) -> None:
     """Three Chromium pages watch a playing dashboard at 8x until t = 180 s (simulated).
 
     The CSV history is shrunk to 300 rows (30 s at T = 0.1 s) so that every buffer wraps within
@@ -171,19 +181,18 @@ def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
         session.set_sim_speed(8.0)
         wall0 = time.monotonic()
         session.play()
-        assert _wait(lambda: session.snapshot().time >= 45.0, 60, 0.1), \
-            session.snapshot().time
+        assert _wait(lambda: session.snapshot().time >= 45.0, 60, 0.1), session.snapshot().time
         rss_45, wall_45 = rss_bytes(), time.monotonic()
-        assert _wait(lambda: session.snapshot().time >= 180.0, 90, 0.1), \
-            session.snapshot().time
+        assert _wait(lambda: session.snapshot().time >= 180.0, 90, 0.1), session.snapshot().time
         rss_180, wall_180 = rss_bytes(), time.monotonic()
         snap = session.snapshot()
         # Every page still receives the scene: the robot moves on each of them (0.3 s wall
         # is about 1 m of path at 8x).
         starts = [_robot_xy(p) for p in pages]
         time.sleep(0.3)
-        moved = [float(np.linalg.norm(_robot_xy(p) - s)) for p, s in zip(pages, starts,
-                                                                          strict=True)]
+        moved = [
+            float(np.linalg.norm(_robot_xy(p) - s)) for p, s in zip(pages, starts, strict=True)
+        ]
         assert running.clients() == 3
     finally:
         for context in contexts:
@@ -200,29 +209,34 @@ def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
     assert all(m > 0.05 for m in moved), moved
     growth = rss_180 - rss_45
     periods = snap.main.numbers["periods"]
-    _figure("long_run", f"3 Chromium clients, t = {snap.time:.1f} s simulated in "
-            f"{wall_180 - wall0:.1f} s wall (x{snap.time / (wall_180 - wall0):.2f}), "
-            f"{periods} periods, {running.dash.frames} frames, missed deadlines "
-            f"{session.missed_deadlines}; RSS {rss_45 / 2**20:.1f} MiB at t=45 s -> "
-            f"{rss_180 / 2**20:.1f} MiB at t=180 s ({growth / 2**20:+.2f} MiB over "
-            f"{wall_180 - wall_45:.1f} s wall); rows {len(lane.rows)}/{rows_cap}, trail "
-            f"{len(lane.trail_base)}/{TRAIL_POINTS}, plot {len(snap.main.plots['t'])}/"
-            f"{PLOT_ROWS}; robot moved {min(moved):.2f}..{max(moved):.2f} m on the pages")
+    _figure(
+        "long_run",
+        f"3 Chromium clients, t = {snap.time:.1f} s simulated in "
+        f"{wall_180 - wall0:.1f} s wall (x{snap.time / (wall_180 - wall0):.2f}), "
+        f"{periods} periods, {running.dash.frames} frames, missed deadlines "
+        f"{session.missed_deadlines}; RSS {rss_45 / 2**20:.1f} MiB at t=45 s -> "
+        f"{rss_180 / 2**20:.1f} MiB at t=180 s ({growth / 2**20:+.2f} MiB over "
+        f"{wall_180 - wall_45:.1f} s wall); rows {len(lane.rows)}/{rows_cap}, trail "
+        f"{len(lane.trail_base)}/{TRAIL_POINTS}, plot {len(snap.main.plots['t'])}/"
+        f"{PLOT_ROWS}; robot moved {min(moved):.2f}..{max(moved):.2f} m on the pages",
+    )
     assert growth < 5 * 2**20, f"RSS grew by {growth / 2**20:.2f} MiB with full buffers"
 
 
 def test_full_history_buffer_has_a_bounded_size() -> None:
     """The real cap: HISTORY_ROWS rows of the size a period's row has (sys.getsizeof of the
     row list and its values), per lane. The bound is what a full buffer can cost."""
-    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH),
-                      playing=False)
+    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH), playing=False)
     for _ in range(20):
         session.step_once()
     row = session.main.rows[-1]
     per_row = sys.getsizeof(row) + sum(sys.getsizeof(v) for v in row)
     full = per_row * backend.HISTORY_ROWS
-    _figure("history_cap", f"{backend.HISTORY_ROWS} rows x {per_row} B = "
-            f"{full / 2**20:.1f} MiB per lane at most (2 lanes in compare mode)")
+    _figure(
+        "history_cap",
+        f"{backend.HISTORY_ROWS} rows x {per_row} B = "
+        f"{full / 2**20:.1f} MiB per lane at most (2 lanes in compare mode)",
+    )
     assert session.main.rows.maxlen == backend.HISTORY_ROWS
     assert full < 32 * 2**20
 
@@ -283,8 +297,12 @@ _CHILD = textwrap.dedent("""
 def _child(mode: str, folder: Path) -> subprocess.Popen:
     script = folder.parent / "child.py"
     script.write_text(_CHILD.format(root=str(ROOT)))
-    return subprocess.Popen([sys.executable, str(script), mode, str(folder)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, str(script), mode, str(folder)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _old_preset(tmp_path: Path) -> tuple[PresetStore, Path, bytes, Config]:
@@ -321,8 +339,9 @@ def test_save_killed_mid_save_leaves_the_old_preset(tmp_path: Path, mode: str) -
     assert file.read_bytes() == before
     assert load_config(file) == old and store.load("mine") == old
     assert [e.name for e in store.entries() if not e.shipped] == ["mine"]
-    new_text = dump_config(dataclasses.replace(old, weights=dataclasses.replace(
-        old.weights, alpha1=99.0)))
+    new_text = dump_config(
+        dataclasses.replace(old, weights=dataclasses.replace(old.weights, alpha1=99.0))
+    )
     if mode == "mid_write":
         assert 0 < written < len(new_text.encode())  # a half file existed, beside the old one
     _figure(f"kill_{mode}", f"killed with a {written} B temporary file; old preset intact")
@@ -355,14 +374,37 @@ def test_saves_killed_at_random_moments_leave_a_whole_preset(tmp_path: Path) -> 
         saves += 1
     leftovers = list(store.user_dir.glob(".mine.yaml.*.tmp"))
     assert [e.name for e in store.entries() if not e.shipped] == ["mine"]
-    _figure("kill_random", f"{saves} kills at random moments: file always whole "
-            f"(values seen {sorted(seen)}), {len(leftovers)} orphan temporary files left")
+    _figure(
+        "kill_random",
+        f"{saves} kills at random moments: file always whole "
+        f"(values seen {sorted(seen)}), {len(leftovers)} orphan temporary files left",
+    )
 
 
-BAD_NAMES = ["..", "../evil", "../../etc/passwd", "/tmp/evil", "/etc/passwd", "a/b", "a\\b",
-             "..\\evil", "x\x00y", "\x00", "", "   ", "a" * (MAX_NAME_LENGTH + 1),
-             "a" * 10_000, ".hidden", "~/evil", "C:\\evil", "a\u2215b", "ev\nil",
-             "evil\n.yaml", "ñ/../x", "a/../../b.yaml"]
+BAD_NAMES = [
+    "..",
+    "../evil",
+    "../../etc/passwd",
+    "/tmp/evil",
+    "/etc/passwd",
+    "a/b",
+    "a\\b",
+    "..\\evil",
+    "x\x00y",
+    "\x00",
+    "",
+    "   ",
+    "a" * (MAX_NAME_LENGTH + 1),
+    "a" * 10_000,
+    ".hidden",
+    "~/evil",
+    "C:\\evil",
+    "a\u2215b",
+    "ev\nil",
+    "evil\n.yaml",
+    "ñ/../x",
+    "a/../../b.yaml",
+]
 
 
 @pytest.mark.parametrize("name", BAD_NAMES, ids=lambda n: repr(n)[:20])
@@ -402,8 +444,7 @@ def test_panel_save_with_a_bad_name_says_why_and_writes_nothing(tmp_path: Path) 
         for name in ("../evil", "/tmp/evil", "a/b", "", "x\x00y", "a" * 200):
             panel.preset_name.value = name
             panel._save_preset(None)
-            assert panel.message.content.startswith("**Error:**"), (name,
-                                                                    panel.message.content)
+            assert panel.message.content.startswith("**Error:**"), (name, panel.message.content)
             assert "name" in panel.message.content
     finally:
         running.stop()
@@ -457,17 +498,20 @@ def test_panel_upload_over_the_limit_or_tagged_is_refused(tmp_path: Path) -> Non
         panel, session = running.dash.panel, running.dash.session
         before = session.desired_config()
         big = b"# padding\n" * (MAX_PRESET_BYTES // 10 + 1)
-        cases = [("big.yaml", big, "larger than"),
-                 ("tag.yaml", TAGGED[0], "tag"),
-                 ("junk.yaml", bytes(range(256)) * 4, "")]
+        cases = [
+            ("big.yaml", big, "larger than"),
+            ("tag.yaml", TAGGED[0], "tag"),
+            ("junk.yaml", bytes(range(256)) * 4, ""),
+        ]
         for filename, content, expect in cases:
             panel.upload._impl.value = UploadedFile(name=filename, content=content)
             panel._upload_preset(None)
             assert panel.message.content.startswith("**Error:**"), panel.message.content
             assert expect in panel.message.content
             assert session.desired_config() is before
-        good = dump_config(dataclasses.replace(before, weights=dataclasses.replace(
-            before.weights, alpha1=5.0))).encode()
+        good = dump_config(
+            dataclasses.replace(before, weights=dataclasses.replace(before.weights, alpha1=5.0))
+        ).encode()
         assert len(big) > MAX_PRESET_BYTES > len(good)
         panel.upload._impl.value = UploadedFile(name="good.yaml", content=good)
         panel._upload_preset(None)
@@ -479,6 +523,7 @@ def test_panel_upload_over_the_limit_or_tagged_is_refused(tmp_path: Path) -> Non
 
 # ----------------------------------------------------------------------------- many clients
 
+
 def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
     """Eight threads change settings while the loop plays at 8x.
 
@@ -488,14 +533,14 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
     one a client set (never a mix inside one change), versions only increase, and the final
     applied configuration is the desired one, holding the last value some thread wrote.
     """
-    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH),
-                      playing=True)
+    session = Session(dataclasses.replace(default_config(), path=DASHBOARD_PATH), playing=True)
     session.set_sim_speed(8.0)
     applied: list[tuple[int, Config, object, float]] = []
 
     def listener(snap) -> None:  # loop thread
-        applied.append((snap.config_version, snap.config, session.main.controller.config,
-                        snap.time))
+        applied.append(
+            (snap.config_version, snap.config, session.main.controller.config, snap.time)
+        )
 
     session.add_listener(listener)
     desired: list[Config] = [session.desired_config()]
@@ -519,8 +564,7 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
                 v = 0.2 + 0.01 * k
                 new_path = session.set_speed(v)
                 with desired_lock:
-                    desired.append(dataclasses.replace(session.desired_config(),
-                                                       path=new_path))
+                    desired.append(dataclasses.replace(session.desired_config(), path=new_path))
                 last[i] = v
                 time.sleep(rng.uniform(0.0, 0.01))
                 continue
@@ -561,11 +605,16 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
     assert versions == sorted(versions)
     for _, config, ran, _ in applied:
         w, lim = config.weights, config.limits
-        assert w.alpha1 == w.alpha2 == w.alpha3 or (w.alpha1, w.alpha2) == (
-            default_config().weights.alpha1, default_config().weights.alpha2) and \
-            w.alpha3 == default_config().weights.alpha3
-        assert lim.base_acceleration == pytest.approx(2 * lim.base_velocity) or \
-            lim == default_config().limits
+        assert (
+            w.alpha1 == w.alpha2 == w.alpha3
+            or (w.alpha1, w.alpha2)
+            == (default_config().weights.alpha1, default_config().weights.alpha2)
+            and w.alpha3 == default_config().weights.alpha3
+        )
+        assert (
+            lim.base_acceleration == pytest.approx(2 * lim.base_velocity)
+            or lim == default_config().limits
+        )
         assert sections(ran) == sections(config)  # the controller runs the published config
         assert config.path in paths
         if sections(config) not in whole:
@@ -577,17 +626,20 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
     assert final.controller.horizon in {last[i] for i in (5, 6)}
     assert final.path.speed == pytest.approx(last[7])
     distinct = len({sections(c) for _, c, _, _ in applied})
-    _figure("concurrency", f"8 threads x {rounds} changes ({len(desired) - 1} accepted), "
-            f"{len(applied)} publications with {distinct} distinct configurations, "
-            f"t {t_start:.1f} -> {t_end:.1f} s simulated during the changes; "
-            f"median change-to-controller latency "
-            f"{1e3 * float(np.median(list(session.latencies))):.1f} ms")
+    _figure(
+        "concurrency",
+        f"8 threads x {rounds} changes ({len(desired) - 1} accepted), "
+        f"{len(applied)} publications with {distinct} distinct configurations, "
+        f"t {t_start:.1f} -> {t_end:.1f} s simulated during the changes; "
+        f"median change-to-controller latency "
+        f"{1e3 * float(np.median(list(session.latencies))):.1f} ms",
+    )
 
 
 @pytest.mark.browser
 def test_page_closed_mid_callback_does_not_disturb_the_loop(
-        browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd, thread_errors
-        ) -> None:
+    browser, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd, thread_errors
+) -> None:
     """A slider callback from a page is held inside ``Session.update_config`` while the test
     closes that page; the callback then finishes with a refusal, so the panel notifies a
     client that is gone (viser only warns). The loop keeps advancing, no thread dies, no
@@ -629,8 +681,9 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
         other = _slider(watcher, "alpha_1")
         other.focus()
         watcher.keyboard.press("Home")
-        assert _wait(lambda: session.main.controller.config.weights.alpha1
-                     == pytest.approx(1e-3), 15)
+        assert _wait(
+            lambda: session.main.controller.config.weights.alpha1 == pytest.approx(1e-3), 15
+        )
         alive = session._thread is not None and session._thread.is_alive()
     finally:
         release.set()
@@ -641,11 +694,15 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
     assert alive and not thread_errors and not running.frame_errors
     assert "Traceback" not in out + err, out + err
     assert session.snapshot().main.numbers["errors"] == 0
-    _figure("disconnect", f"page closed inside the callback at t = {t_closed:.1f} s; loop at "
-            f"t = {session.snapshot().time:.1f} s at the end; loop thread alive; no traceback")
+    _figure(
+        "disconnect",
+        f"page closed inside the callback at t = {t_closed:.1f} s; loop at "
+        f"t = {session.snapshot().time:.1f} s at the end; loop thread alive; no traceback",
+    )
 
 
 # ----------------------------------------------------------------------------- exposure
+
 
 def _listening(pid: int) -> list[tuple[str, int]]:
     """(address, port) of the TCP sockets ``pid`` listens on, from ``/proc``."""
@@ -672,7 +729,7 @@ def _listening(pid: int) -> list[tuple[str, int]]:
             if v6:
                 import ipaddress
 
-                words = [raw[i:i + 4][::-1] for i in range(0, 16, 4)]
+                words = [raw[i : i + 4][::-1] for i in range(0, 16, 4)]
                 addr = str(ipaddress.IPv6Address(b"".join(words)))
             else:
                 addr = ".".join(str(b) for b in raw[::-1])
@@ -680,13 +737,33 @@ def _listening(pid: int) -> list[tuple[str, int]]:
     return out
 
 
-def _start_cli(extra: list[str], tmp_path: Path, env: dict | None = None,
-               prefix: list[str] | None = None, cwd: Path | None = None):
-    cmd = (prefix or []) + [sys.executable, "-m", "pepper_mpc.cli", "dashboard", "--port",
-                            "0", "--presets-dir", str(tmp_path / "presets"), *extra]
+def _start_cli(
+    extra: list[str],
+    tmp_path: Path,
+    env: dict | None = None,
+    prefix: list[str] | None = None,
+    cwd: Path | None = None,
+):
+    cmd = (prefix or []) + [
+        sys.executable,
+        "-m",
+        "pepper_mpc.cli",
+        "dashboard",
+        "--port",
+        "0",
+        "--presets-dir",
+        str(tmp_path / "presets"),
+        *extra,
+    ]
     full_env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
-    return subprocess.Popen(cmd, cwd=cwd or ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=full_env)
+    return subprocess.Popen(
+        cmd,
+        cwd=cwd or ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=full_env,
+    )
 
 
 def _read_url(proc) -> str:
@@ -741,13 +818,16 @@ def test_cli_warns_when_told_to_listen_elsewhere(tmp_path: Path) -> None:
     assert url.startswith("http://0.0.0.0:")
     assert [addr for addr, _ in sockets] == ["0.0.0.0"], sockets
     assert "warning: listening on 0.0.0.0" in err and "no password" in err
-    _figure("bind_other", f"--host 0.0.0.0: sockets {sockets}; stderr warns: "
-            f"{err.splitlines()[0]!r}")
+    _figure(
+        "bind_other", f"--host 0.0.0.0: sockets {sockets}; stderr warns: {err.splitlines()[0]!r}"
+    )
 
 
-_WRITES = re.compile(r'^\d+\s+(openat|open|creat|rename|renameat2?|mkdir|mkdirat|unlink|'
-                     r'unlinkat|truncate|link|linkat|symlink|symlinkat|chmod|fchmodat)'
-                     r'\((.*)\)\s+=\s+(-?\d+)')
+_WRITES = re.compile(
+    r"^\d+\s+(openat|open|creat|rename|renameat2?|mkdir|mkdirat|unlink|"
+    r"unlinkat|truncate|link|linkat|symlink|symlinkat|chmod|fchmodat)"
+    r"\((.*)\)\s+=\s+(-?\d+)"
+)
 
 
 def _written_paths(trace: Path, cwd: Path) -> list[str]:
@@ -759,8 +839,7 @@ def _written_paths(trace: Path, cwd: Path) -> list[str]:
         if not m:
             continue
         call, args = m.group(1), m.group(2)
-        if call in ("openat", "open") and not re.search(r"O_WRONLY|O_RDWR|O_CREAT|O_TRUNC",
-                                                         args):
+        if call in ("openat", "open") and not re.search(r"O_WRONLY|O_RDWR|O_CREAT|O_TRUNC", args):
             continue
         for path in re.findall(r'"((?:[^"\\]|\\.)*)"', args):
             p = Path(path)
@@ -769,13 +848,14 @@ def _written_paths(trace: Path, cwd: Path) -> list[str]:
 
 
 def _tree(folder: Path) -> dict[str, tuple[int, int]]:
-    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in folder.rglob("*")}
+    return {
+        str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in folder.rglob("*")
+    }
 
 
 @pytest.mark.browser
-def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_path: Path
-                                                                ) -> None:
+def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_path: Path) -> None:
     """The command line under ``strace -f`` with HOME, cwd and TMPDIR in empty folders and
     the default presets folder (~/.config/pepper-mpc/presets). A page saves a preset twice
     (overwrite), uploads one, downloads the YAML and the CSV. Every write-like system call
@@ -790,24 +870,49 @@ def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_pa
     presets = home / ".config" / "pepper-mpc" / "presets"
     trace = tmp_path / "trace.txt"
     before = {"home": _tree(home), "cwd": _tree(cwd), "tmp": _tree(tmp)}
-    calls = ("openat,open,creat,rename,renameat,renameat2,mkdir,mkdirat,unlink,unlinkat,"
-             "truncate,link,linkat,symlink,symlinkat,chmod,fchmodat")
-    cmd = [sys.executable, "-m", "pepper_mpc.cli", "dashboard", "--port", "0", "--paused",
-           "--max-seconds", "40"]
-    env = dict(os.environ, PYTHONPATH=str(ROOT), HOME=str(home), TMPDIR=str(tmp),
-               PYTHONDONTWRITEBYTECODE="1", XDG_CONFIG_HOME="", XDG_CACHE_HOME="")
+    calls = (
+        "openat,open,creat,rename,renameat,renameat2,mkdir,mkdirat,unlink,unlinkat,"
+        "truncate,link,linkat,symlink,symlinkat,chmod,fchmodat"
+    )
+    cmd = [
+        sys.executable,
+        "-m",
+        "pepper_mpc.cli",
+        "dashboard",
+        "--port",
+        "0",
+        "--paused",
+        "--max-seconds",
+        "40",
+    ]
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(ROOT),
+        HOME=str(home),
+        TMPDIR=str(tmp),
+        PYTHONDONTWRITEBYTECODE="1",
+        XDG_CONFIG_HOME="",
+        XDG_CACHE_HOME="",
+    )
     for key in ("XDG_CONFIG_HOME", "XDG_CACHE_HOME"):
         env.pop(key)
-    proc = subprocess.Popen(["strace", "-f", "-qq", "-e", f"trace={calls}", "-o", str(trace),
-                             *cmd], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    proc = subprocess.Popen(
+        ["strace", "-f", "-qq", "-e", f"trace={calls}", "-o", str(trace), *cmd],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     context = None
     try:
         url = _read_url(proc)
         page = _open_page(browser, url, downloads=True)
         context = page.context
-        name_input = page.locator("xpath=//label[text()='preset name']/ancestor::div"
-                                  "[contains(@class, 'mantine-Flex-root')][1]//input")
+        name_input = page.locator(
+            "xpath=//label[text()='preset name']/ancestor::div"
+            "[contains(@class, 'mantine-Flex-root')][1]//input"
+        )
         name_input.fill("browser_saved")
         name_input.press("Enter")
         page.get_by_role("button", name="Save preset").click()
@@ -816,14 +921,23 @@ def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_pa
         page.get_by_role("button", name="Overwrite").click()
         time.sleep(0.5)
         upload = tmp_path / "up.yaml"
-        upload.write_bytes(dump_config(dataclasses.replace(default_config(), weights=(
-            dataclasses.replace(default_config().weights, alpha1=4.0)))).encode())
+        upload.write_bytes(
+            dump_config(
+                dataclasses.replace(
+                    default_config(),
+                    weights=(dataclasses.replace(default_config().weights, alpha1=4.0)),
+                )
+            ).encode()
+        )
         with page.expect_file_chooser(timeout=10_000) as chooser:
             page.get_by_role("button", name="Upload YAML").click()
         chooser.value.set_files(str(upload))
         assert _wait(lambda: "Loaded 'up.yaml'" in page.inner_text("body"), 20)
-        for button, filename in (("Download YAML", ".yaml"), ("Download run CSV", "run.csv"),
-                                 ("Export path (--path YAML)", "path.yaml")):
+        for button, filename in (
+            ("Download YAML", ".yaml"),
+            ("Download run CSV", "run.csv"),
+            ("Export path (--path YAML)", "path.yaml"),
+        ):
             with page.expect_download(timeout=20_000) as info:
                 page.get_by_role("button", name=button).click()
             assert info.value.suggested_filename.endswith(filename)
@@ -840,17 +954,31 @@ def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_pa
     assert code == 0, err
     written = _written_paths(trace, cwd)
     allowed = (str(presets) + os.sep, "/dev/null", "/dev/shm/", "/dev/tty")
-    outside = sorted({p for p in written if not (p == str(presets) or p.startswith(allowed))
-                      and not str(presets).startswith(p + os.sep)})
+    outside = sorted(
+        {
+            p
+            for p in written
+            if not (p == str(presets) or p.startswith(allowed))
+            and not str(presets).startswith(p + os.sep)
+        }
+    )
     assert not outside, outside
-    after_home = {k: v for k, v in _tree(home).items()
-                  if not k.startswith(".config")}
+    after_home = {k: v for k, v in _tree(home).items() if not k.startswith(".config")}
     assert after_home == before["home"]
     assert sorted(_tree(home)) == sorted(
-        [*before["home"], ".config", ".config/pepper-mpc", ".config/pepper-mpc/presets",
-         ".config/pepper-mpc/presets/browser_saved.yaml"])
+        [
+            *before["home"],
+            ".config",
+            ".config/pepper-mpc",
+            ".config/pepper-mpc/presets",
+            ".config/pepper-mpc/presets/browser_saved.yaml",
+        ]
+    )
     assert _tree(cwd) == before["cwd"] and _tree(tmp) == before["tmp"]
     assert not (home / ".config" / "pepper-mpc" / "escape.yaml").exists()
     in_presets = sorted({p for p in written if p.startswith(str(presets))})
-    _figure("writes", f"{len(written)} write-like calls traced, all inside the presets "
-            f"folder: {[Path(p).name for p in in_presets]}")
+    _figure(
+        "writes",
+        f"{len(written)} write-like calls traced, all inside the presets "
+        f"folder: {[Path(p).name for p in in_presets]}",
+    )

@@ -34,8 +34,9 @@ def test_upright_pose_and_yaw() -> None:
     pose = robot_pose(np.array([1.0, 2.0]), math.pi / 2, np.array([1.0, 2.0]), 0.73, 0.09)
     np.testing.assert_allclose(pose.position, [1.0, 2.0, 0.0])
     # Yaw pi/2 turns the robot's x axis onto the world's y axis.
-    np.testing.assert_allclose(quat_rotate(pose.wxyz, np.array([1.0, 0.0, 0.0])), [0, 1, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        quat_rotate(pose.wxyz, np.array([1.0, 0.0, 0.0])), [0, 1, 0], atol=1e-12
+    )
     np.testing.assert_allclose(pose.upper_wxyz, [1, 0, 0, 0])
 
 
@@ -61,15 +62,17 @@ def test_tilt_about_the_front_edge() -> None:
     # A small tilt: the origin moves by r (1 - cos psi) along n and r sin psi up.
     psi = 0.2
     pose = robot_pose(np.zeros(2), 0.0, np.zeros(2), 0.73, r, tilt=psi, tilt_edge=0)
-    np.testing.assert_allclose(pose.position, [r * (1 - math.cos(psi)), 0.0, r * math.sin(psi)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        pose.position, [r * (1 - math.cos(psi)), 0.0, r * math.sin(psi)], atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("edge", [1, 2])
 def test_tilt_about_the_rear_edges_goes_outward(edge: int) -> None:
     pose = robot_pose(np.zeros(2), 0.3, np.zeros(2), 0.73, 0.09, tilt=0.5, tilt_edge=edge)
     up = quat_rotate(pose.wxyz, Z)
-    normal = np.array([math.cos(0.3 + edge * 2 * math.pi / 3),
-                       math.sin(0.3 + edge * 2 * math.pi / 3)])
+    normal = np.array(
+        [math.cos(0.3 + edge * 2 * math.pi / 3), math.sin(0.3 + edge * 2 * math.pi / 3)]
+    )
     assert up[:2] @ normal == pytest.approx(math.sin(0.5), abs=1e-12)
     assert up[2] == pytest.approx(math.cos(0.5), abs=1e-12)

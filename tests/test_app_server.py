@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture
 def dashboard(tmp_path: Path):
-    dash = Dashboard("127.0.0.1", 0, tmp_path / "presets", default_config(), "default",
-                     playing=False)
+    dash = Dashboard(
+        "127.0.0.1", 0, tmp_path / "presets", default_config(), "default", playing=False
+    )
     dash.start()
     dash.start_frame_thread()
     yield dash
@@ -57,8 +58,7 @@ def test_widgets_drive_the_session(dashboard: Dashboard) -> None:
     assert _wait(lambda: session.main.config.limits.base_velocity == pytest.approx(0.1))
     # Another preset loaded elsewhere: the widgets follow the session.
     session.update_config({"weights": {"alpha1": 100.0}})
-    assert _wait(lambda: panel.weights.handles[("weights", "alpha1")].value
-                 == pytest.approx(2.0))
+    assert _wait(lambda: panel.weights.handles[("weights", "alpha1")].value == pytest.approx(2.0))
 
 
 def test_robot_node_moves_while_playing(dashboard: Dashboard) -> None:
@@ -66,15 +66,30 @@ def test_robot_node_moves_while_playing(dashboard: Dashboard) -> None:
     start = np.array(dashboard.scene.robot.root.position)
     session.set_sim_speed(4.0)
     session.play()
-    assert _wait(lambda: np.linalg.norm(np.array(dashboard.scene.robot.root.position)
-                                        - start) > 0.2)
+    assert _wait(
+        lambda: np.linalg.norm(np.array(dashboard.scene.robot.root.position) - start) > 0.2
+    )
 
 
 def test_cli_prints_url_serves_and_stops(tmp_path: Path) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pepper_mpc.cli", "dashboard", "--port", "0", "--max-seconds",
-         "4", "--presets-dir", str(tmp_path / "p")],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "pepper_mpc.cli",
+            "dashboard",
+            "--port",
+            "0",
+            "--max-seconds",
+            "4",
+            "--presets-dir",
+            str(tmp_path / "p"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         url = None
         assert proc.stdout is not None
@@ -99,8 +114,21 @@ def test_loopback_detection() -> None:
 
 def test_bad_preset_exits_2(tmp_path: Path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "pepper_mpc.cli", "dashboard", "--preset", "nope",
-         "--presets-dir", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=30)
+        [
+            sys.executable,
+            "-m",
+            "pepper_mpc.cli",
+            "dashboard",
+            "--preset",
+            "nope",
+            "--presets-dir",
+            str(tmp_path),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert result.returncode == 2
     assert "nope" in result.stderr
 

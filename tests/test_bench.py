@@ -26,8 +26,15 @@ from pepper_mpc.qp import MPCProblem
 from pepper_mpc.reference import Path as RefPath
 from pepper_mpc.reference import Scenario
 
-VARIANTS = ("baseline", "rebuild_daqp", "piqp_noshortcut", "piqp", "daqp_noshortcut", "daqp",
-            "floor")
+VARIANTS = (
+    "baseline",
+    "rebuild_daqp",
+    "piqp_noshortcut",
+    "piqp",
+    "daqp_noshortcut",
+    "daqp",
+    "floor",
+)
 #: Base trajectories of the fast variants against the baseline (m). piqp stops at
 #: eps_abs = 1e-9 (jerks within ~3e-6 of the exact optimum, solvers.py); over the 91
 #: periods of sharp_turn that moves the base by nanometres (7e-10 m measured), so 1 um
@@ -57,8 +64,17 @@ def _stats_ok(entry: dict) -> None:
 
 def test_quick_bench_writes_every_promised_key(bench) -> None:
     result, printed = bench
-    assert set(result) >= {"meta", "variants", "max_trajectory_diff", "throughput", "horizons",
-                           "changes", "changes_blas_1_thread", "import", "targets"}
+    assert set(result) >= {
+        "meta",
+        "variants",
+        "max_trajectory_diff",
+        "throughput",
+        "horizons",
+        "changes",
+        "changes_blas_1_thread",
+        "import",
+        "targets",
+    }
     assert result["meta"]["quick"] is True and result["meta"]["scenario"] == "sharp_turn"
     assert set(result["variants"]) == set(VARIANTS)
     for key, entry in result["variants"].items():
@@ -79,20 +95,26 @@ def test_quick_bench_writes_every_promised_key(bench) -> None:
         for solver in ("daqp", "piqp"):
             e = result["throughput"][kind][solver]
             assert e["periods_per_s"] > 0 and e["real_time_factor"] == pytest.approx(
-                e["periods_per_s"] * 0.1)
+                e["periods_per_s"] * 0.1
+            )
     assert set(result["horizons"]) == {str(N) for N in HORIZONS}
     for changes in (result["changes"], result["changes_blas_1_thread"]):
         for solver in ("daqp", "piqp"):
             w = changes["weight_change_ms"][solver]
-            assert set(w) == {"rebuild", "rebuild_first_period", "retuned",
-                              "retuned_first_period"}
+            assert set(w) == {"rebuild", "rebuild_first_period", "retuned", "retuned_first_period"}
             assert set(changes["horizon_change_ms"][solver]) == {str(N) for N in HORIZONS}
     assert 0 < result["import"]["median"] < 60 and not result["import"]["imports_viser"]
     assert [t["key"] for t in result["targets"]] == [t[0] for t in TARGETS]
     assert all(t["met"] in (True, False) for t in result["targets"])
     # The printed table has every section.
-    for heading in ("| variant |", "| closed loop (runner) |", "| N |", "| change (ms",
-                    "| target |", "import pepper_mpc:"):
+    for heading in (
+        "| variant |",
+        "| closed loop (runner) |",
+        "| N |",
+        "| change (ms",
+        "| target |",
+        "import pepper_mpc:",
+    ):
         assert heading in printed
 
 
@@ -108,6 +130,7 @@ def test_fast_variants_give_the_baselines_trajectory(bench) -> None:
 
 # ----------------------------------------------------------------------------- fast paths
 
+
 def _loop_only(function):
     """``plan_yaw`` with its fast path switched off (the original loop)."""
     source = inspect.getsource(function).replace("if rate == 0.0 and", "if False and")
@@ -121,8 +144,11 @@ def test_plan_yaw_fast_path_is_the_loop_to_the_bit(rng: np.random.Generator) -> 
     for _ in range(500):
         yaw = float(rng.normal() * 3)
         desired = np.full(int(rng.integers(1, 81)), yaw)
-        args = (float(rng.uniform(1e-3, 1.0)), float(rng.uniform(0.01, 100)),
-                float(rng.uniform(0.01, 1000)))
+        args = (
+            float(rng.uniform(1e-3, 1.0)),
+            float(rng.uniform(0.01, 100)),
+            float(rng.uniform(0.01, 1000)),
+        )
         fast, slow = yaw_module.plan_yaw(yaw, 0.0, desired, *args), loop(yaw, 0.0, desired, *args)
         np.testing.assert_array_equal(fast[0], slow[0])
         np.testing.assert_array_equal(fast[1], slow[1])
@@ -135,10 +161,12 @@ def test_scalar_metrics_equal_the_vectorised_geometry(rng: np.random.Generator) 
         point, center = rng.normal(size=2) * 0.12, rng.normal(size=2) * 0.05
         yaw = float(rng.uniform(-7, 7))
         assert point_support_margin(point, center, yaw, r) == float(
-            support_margin(point, center, yaw, r))
+            support_margin(point, center, yaw, r)
+        )
         rel = point - center
-        assert point_octagon_ratio(float(point[0] - center[0]), float(point[1] - center[1]),
-                                   half) == float(octagon_ratio(rel, r))
+        assert point_octagon_ratio(
+            float(point[0] - center[0]), float(point[1] - center[1]), half
+        ) == float(octagon_ratio(rel, r))
 
 
 def _naive_at_distance(path: RefPath, s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -175,15 +203,24 @@ def test_path_sampling_matches_a_segment_walk(rng: np.random.Generator, closed: 
             np.testing.assert_allclose(got_p[k], want_p, atol=1e-9)  # m, round-off of sums
             np.testing.assert_allclose(got_t[k], want_t, atol=1e-12)
         window = path.window(0.3, 20, 0.1)
-        np.testing.assert_allclose(window.positions, path.at_distance(
-            0.7 * 0.3 + 0.07 * np.arange(1, 21))[0], atol=1e-12)
+        np.testing.assert_allclose(
+            window.positions, path.at_distance(0.7 * 0.3 + 0.07 * np.arange(1, 21))[0], atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("model", ["two_mass", "one_mass"])
 def test_reweighted_problem_is_a_rebuild_to_the_bit(model: str) -> None:
     base = with_overrides(Config(), [f"controller.model={model}"])
-    new = with_overrides(base, ["weights.alpha1=3.5", "weights.alpha3=0", "weights.zeta_f=0.2",
-                                "controller.solver=daqp", "sim.kind=dynamic"])
+    new = with_overrides(
+        base,
+        [
+            "weights.alpha1=3.5",
+            "weights.alpha3=0",
+            "weights.zeta_f=0.2",
+            "controller.solver=daqp",
+            "sim.kind=dynamic",
+        ],
+    )
     fast, slow = MPCProblem(base).reweighted(new), MPCProblem(new)
     for name in ("hessian", "gradient_map", "constraint_matrix"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
@@ -228,15 +265,18 @@ def test_closed_loop_keeps_the_prediction_an_open_loop_successor_needs() -> None
     for k in range(40):
         plan = controller.step(state, path.window(T * k, 20, T))
         cmd = plan.command
-        want = RobotState(base=integrate(plan.state.base, cmd.base_jerk, T),
-                          body=integrate(plan.state.body, cmd.body_jerk, T),
-                          yaw=float(plan.yaw[0]),
-                          yaw_rate=plan.state.yaw_rate + cmd.yaw_acceleration * T)
+        want = RobotState(
+            base=integrate(plan.state.base, cmd.base_jerk, T),
+            body=integrate(plan.state.body, cmd.body_jerk, T),
+            yaw=float(plan.yaw[0]),
+            yaw_rate=plan.state.yaw_rate + cmd.yaw_acceleration * T,
+        )
         successor = controller.retuned(with_overrides(cfg, ["controller.loop=open"]))
         successor.continue_from(controller)
         got = successor._predicted
         np.testing.assert_array_equal(got.base, want.base)
         np.testing.assert_array_equal(got.body, want.body)
         assert (got.yaw, got.yaw_rate) == (want.yaw, want.yaw_rate)
-        state = RobotState(base=cmd.base_end(), body=cmd.body_end(), yaw=want.yaw,
-                           yaw_rate=want.yaw_rate)
+        state = RobotState(
+            base=cmd.base_end(), body=cmd.body_end(), yaw=want.yaw, yaw_rate=want.yaw_rate
+        )

@@ -31,7 +31,11 @@ def test_shipped_presets_load_and_carry_the_paper_values() -> None:
     assert {"default", "paper_set1", "paper_set2", "paper_one_mass", "paper_open_loop"} <= names
     s1, s2 = resolve_preset("paper_set1"), resolve_preset("paper_set2")
     assert (s1.weights.alpha1, s1.weights.alpha2, s1.weights.alpha3, s1.weights.alpha4) == (
-        10.0, 10.0, 1.0, 1e-5)
+        10.0,
+        10.0,
+        1.0,
+        1e-5,
+    )
     assert s2.weights.alpha3 == 5e4 and s2.weights.alpha1 == 10.0
     assert resolve_preset("paper_one_mass").controller.model == "one_mass"
     assert resolve_preset("paper_open_loop").controller.loop == "open"
@@ -54,8 +58,11 @@ def test_round_trip_with_a_path_and_odd_floats() -> None:
     from pepper_mpc.config import PathConfig
 
     cfg = dataclasses.replace(
-        Config(), path=PathConfig(waypoints=((0.1, -2.0), (1e-7, 3.3333333333333335)),
-                                  speed=0.7, closed=True))
+        Config(),
+        path=PathConfig(
+            waypoints=((0.1, -2.0), (1e-7, 3.3333333333333335)), speed=0.7, closed=True
+        ),
+    )
     cfg = with_overrides(cfg, ["weights.alpha4=1.2345678901234567e-9", "robot.body_mass=13"])
     assert load_config_text(dump_config(cfg)) == cfg
 
@@ -68,8 +75,15 @@ def test_omitted_keys_take_the_default_preset() -> None:
     assert load_config_text("") == default_config()
 
 
-@pytest.mark.parametrize("text", ["weights: {alpha3: 5e4}", "weights: {alpha3: '5e4'}",
-                                  "weights: {alpha3: 50000}", "weights: {alpha3: 5.0e+4}"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "weights: {alpha3: 5e4}",
+        "weights: {alpha3: '5e4'}",
+        "weights: {alpha3: 50000}",
+        "weights: {alpha3: 5.0e+4}",
+    ],
+)
 def test_numbers_like_5e4_are_floats(text: str) -> None:
     value = load_config_text(text).weights.alpha3
     assert value == 50000.0 and isinstance(value, float)
@@ -111,13 +125,16 @@ def test_bad_values_are_refused_naming_the_key_and_file(tmp_path, text, key, fra
     assert str(file) in str(info.value)
 
 
-@pytest.mark.parametrize("text", [
-    "!!python/object/apply:os.system ['echo hacked']",
-    "weights: !!python/object:dataclasses.Field {}",
-    "weights: {alpha1: [unclosed",
-    "\x00\x01\x02",
-    "- a\n- b",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "!!python/object/apply:os.system ['echo hacked']",
+        "weights: !!python/object:dataclasses.Field {}",
+        "weights: {alpha1: [unclosed",
+        "\x00\x01\x02",
+        "- a\n- b",
+    ],
+)
 def test_malformed_or_dangerous_yaml_is_refused(text: str) -> None:
     with pytest.raises(ConfigError):
         load_config_text(text, "x.yaml")
@@ -129,13 +146,19 @@ def test_binary_junk_is_refused() -> None:
 
 
 def test_set_overrides_are_validated_like_files() -> None:
-    cfg = with_overrides(default_config(), ["weights.alpha3=5e4", "controller.model=one_mass",
-                                            "sim.seed=7", "limits.base_velocity=1"])
+    cfg = with_overrides(
+        default_config(),
+        ["weights.alpha3=5e4", "controller.model=one_mass", "sim.seed=7", "limits.base_velocity=1"],
+    )
     assert cfg.weights.alpha3 == 5e4 and cfg.controller.model == "one_mass"
     assert cfg.sim.seed == 7 and cfg.limits.base_velocity == 1.0
-    for bad, key in [("weights.alpha3=x", "weights.alpha3"), ("nope=1", "nope"),
-                     ("weights.alpha9=1", "weights.alpha9"), ("weights.alpha3=", "weights.alpha3"),
-                     ("controller.horizon=0", "controller.horizon")]:
+    for bad, key in [
+        ("weights.alpha3=x", "weights.alpha3"),
+        ("nope=1", "nope"),
+        ("weights.alpha9=1", "weights.alpha9"),
+        ("weights.alpha3=", "weights.alpha3"),
+        ("controller.horizon=0", "controller.horizon"),
+    ]:
         with pytest.raises(ConfigError) as info:
             with_overrides(default_config(), [bad])
         assert info.value.key == key

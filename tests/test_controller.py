@@ -75,8 +75,10 @@ def test_one_mass_moves_body_with_base() -> None:
 
 
 def test_follow_path_turns_toward_the_path_within_limits() -> None:
-    cfg = with_overrides(Config(), ["controller.yaw=follow_path", "limits.yaw_rate=1.5",
-                                    "limits.yaw_acceleration=3.0"])
+    cfg = with_overrides(
+        Config(),
+        ["controller.yaw=follow_path", "limits.yaw_rate=1.5", "limits.yaw_acceleration=3.0"],
+    )
     ctrl = Controller(cfg)
     plan = ctrl.step(RobotState.at_rest(np.zeros(2)), window(direction=(0.0, 1.0)))
     yaw = plan.yaw

@@ -36,8 +36,7 @@ def test_triangle_has_inradius_r_and_a_rear_vertex(yaw: float) -> None:
     sides = np.linalg.norm(v - np.roll(v, 1, axis=0), axis=1)
     np.testing.assert_allclose(sides, 2 * math.sqrt(3) * r)
     rear = v[2]
-    np.testing.assert_allclose(rear, 2 * r * np.array([-math.cos(yaw), -math.sin(yaw)]),
-                               atol=1e-12)
+    np.testing.assert_allclose(rear, 2 * r * np.array([-math.cos(yaw), -math.sin(yaw)]), atol=1e-12)
     # Each edge lies at distance r along its outward normal.
     for n in triangle_edge_normals(yaw):
         assert np.max(v @ n) == pytest.approx(r)

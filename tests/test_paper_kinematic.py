@@ -96,13 +96,13 @@ def test_zeta_f_zero_with_large_alpha3_keeps_the_body_straight() -> None:
 
 
 def test_zeta_f_near_one_starts_backwards_like_an_inverted_pendulum() -> None:
-    log = run("paper_set1", "sharp_turn", "weights.zeta_f=1", "weights.alpha3=5e4",
-              duration=2.0)
+    log = run("paper_set1", "sharp_turn", "weights.zeta_f=1", "weights.alpha3=5e4", duration=2.0)
     start = log.columns["base_x"][log.columns["t"] < 1.0]
     assert start.min() < -0.01  # backwards (m) before going forward
     assert log.columns["base_x"][-1] > 0.1
-    straight = run("paper_set1", "sharp_turn", "weights.zeta_f=0", "weights.alpha3=5e4",
-                   duration=2.0)
+    straight = run(
+        "paper_set1", "sharp_turn", "weights.zeta_f=0", "weights.alpha3=5e4", duration=2.0
+    )
     assert straight.columns["base_x"].min() >= -1e-6
 
 

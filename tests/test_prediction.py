@@ -28,12 +28,15 @@ def test_matrices_match_rollout(N: int, T: float, rng: np.random.Generator) -> N
         jerks = rng.normal(size=N) * 10
         states = rollout(s0, jerks, T)
         # Tolerance: round-off, 1e-10 relative to the magnitudes involved.
-        np.testing.assert_allclose(pred.U_pos @ jerks + pred.S_pos @ s0, states[:, 0],
-                                   rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(pred.U_vel @ jerks + pred.S_vel @ s0, states[:, 1],
-                                   rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(pred.U_acc @ jerks + pred.S_acc @ s0, states[:, 2],
-                                   rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            pred.U_pos @ jerks + pred.S_pos @ s0, states[:, 0], rtol=1e-10, atol=1e-10
+        )
+        np.testing.assert_allclose(
+            pred.U_vel @ jerks + pred.S_vel @ s0, states[:, 1], rtol=1e-10, atol=1e-10
+        )
+        np.testing.assert_allclose(
+            pred.U_acc @ jerks + pred.S_acc @ s0, states[:, 2], rtol=1e-10, atol=1e-10
+        )
 
 
 def test_printed_corner_entries() -> None:

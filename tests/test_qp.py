@@ -17,8 +17,9 @@ from .test_prediction import rollout
 
 
 def make_config(model: str = "two_mass", N: int = 8, **weights) -> Config:
-    w = dataclasses.replace(WeightsConfig(alpha1=2.0, alpha2=3.0, alpha3=5.0, alpha4=0.7,
-                                          zeta_f=0.3), **weights)
+    w = dataclasses.replace(
+        WeightsConfig(alpha1=2.0, alpha2=3.0, alpha3=5.0, alpha4=0.7, zeta_f=0.3), **weights
+    )
     return Config(weights=w, controller=ControllerConfig(model=model, horizon=N))
 
 
@@ -43,8 +44,9 @@ def direct(p: MPCProblem, x: np.ndarray, base0, body0, ref_p, ref_v) -> dict:
     w = cfg.weights
     O1 = 0.5 * np.sum((base[:, 1] - ref_v) ** 2)
     O2 = 0.5 * np.sum((base[:, 0] - ref_p) ** 2)
-    O3 = (w.zeta_f * 0.5 * np.sum((P - base[:, 0]) ** 2)
-          + (1 - w.zeta_f) * 0.5 * np.sum((body[:, 0] - base[:, 0]) ** 2))
+    O3 = w.zeta_f * 0.5 * np.sum((P - base[:, 0]) ** 2) + (1 - w.zeta_f) * 0.5 * np.sum(
+        (body[:, 0] - base[:, 0]) ** 2
+    )
     O4 = 0.5 * x @ x
     cost = w.alpha1 * O1 + w.alpha2 * O2 + w.alpha3 * O3 + w.alpha4 * O4
     return {"base": base, "body": body, "cop": P, "cost": cost}
@@ -79,13 +81,17 @@ def test_gradient_matches_finite_differences(model: str, rng: np.random.Generato
             x = rng.normal(size=p.size)
             grad = p.gradient(x, theta)
             h = 1e-6
-            fd = np.array([
-                (direct(p, x + h * e, *args)["cost"] - direct(p, x - h * e, *args)["cost"])
-                / (2 * h) for e in np.eye(p.size)
-            ])
+            fd = np.array(
+                [
+                    (direct(p, x + h * e, *args)["cost"] - direct(p, x - h * e, *args)["cost"])
+                    / (2 * h)
+                    for e in np.eye(p.size)
+                ]
+            )
             # Central differences of a quadratic are exact up to round-off (~1e-9 here).
-            np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-7,
-                                       err_msg=f"{model} {only} zeta={zeta}")
+            np.testing.assert_allclose(
+                grad, fd, rtol=1e-6, atol=1e-7, err_msg=f"{model} {only} zeta={zeta}"
+            )
 
 
 def test_erratum_eq24_sign_of_base_rows(rng: np.random.Generator) -> None:
@@ -107,8 +113,9 @@ def test_erratum_eq14_velocity_tracking_uses_velocity_matrices(rng) -> None:
     g = p.gradient(np.zeros(p.size), p.theta(base0, body0, ref_p, ref_v))
     Uv, Sv = p.prediction.U_vel, p.prediction.S_vel
     for a in (0, 1):
-        np.testing.assert_allclose(g[p.variables.base(a)],
-                                   Uv.T @ (Sv @ base0[:, a] - ref_v[:, a]), atol=1e-12)
+        np.testing.assert_allclose(
+            g[p.variables.base(a)], Uv.T @ (Sv @ base0[:, a] - ref_v[:, a]), atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("model", ["two_mass", "one_mass"])
@@ -127,8 +134,9 @@ def test_constraint_rows_match_rollout(model: str, rng: np.random.Generator) -> 
     octagon = np.concatenate([rel[:, 0], rel[:, 1], rel[:, 0] + rel[:, 1], rel[:, 0] - rel[:, 1]])
     np.testing.assert_allclose(value[rows["cop"]], octagon, atol=1e-10)
     np.testing.assert_allclose(value[rows["base_velocity"]], d["base"][:, 1].T.ravel(), atol=1e-10)
-    np.testing.assert_allclose(value[rows["base_acceleration"]], d["base"][:, 2].T.ravel(),
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        value[rows["base_acceleration"]], d["base"][:, 2].T.ravel(), atol=1e-10
+    )
     half = (hi - lo) / 2.0 / p.row_scale
     N, r = p.N, cfg.robot.support_radius
     np.testing.assert_allclose(half[rows["cop"]], np.repeat(octagon_half_widths(r), N))
@@ -154,8 +162,9 @@ def test_turned_rows_are_body_offset_in_base_frame(rng: np.random.Generator) -> 
     off = d["body"][:, 0] - d["base"][:, 0]
     along = np.cos(yaw) * off[:, 0] + np.sin(yaw) * off[:, 1]
     across = -np.sin(yaw) * off[:, 0] + np.cos(yaw) * off[:, 1]
-    np.testing.assert_allclose(value[p.row_groups["body"]], np.concatenate([along, across]),
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        value[p.row_groups["body"]], np.concatenate([along, across]), atol=1e-10
+    )
 
 
 def kkt_residual(p: MPCProblem, x, g, lo, hi, V=None) -> float:

@@ -94,20 +94,30 @@ def test_path_files_yaml_and_json(tmp_path) -> None:
     assert s.path.length == pytest.approx(7.0)
     assert s.duration == pytest.approx(7.0 / 0.5 + 3.0)  # length / speed + 3 s
     js = tmp_path / "p.json"
-    js.write_text(json.dumps({"waypoints": [[0, 0], [1, 1]], "speed": "1e-1",
-                              "pushes": [{"start": 1, "duration": 0.1, "force": [10, 0]}]}))
+    js.write_text(
+        json.dumps(
+            {
+                "waypoints": [[0, 0], [1, 1]],
+                "speed": "1e-1",
+                "pushes": [{"start": 1, "duration": 0.1, "force": [10, 0]}],
+            }
+        )
+    )
     s = Scenario.from_file(js)
     assert s.path.speed == pytest.approx(0.1) and s.pushes[0].force == (10.0, 0.0)
 
 
-@pytest.mark.parametrize("text,key", [
-    ("waypoints: []\nspeed: 1", "waypoints"),
-    ("waypoints: [[0, 0], [1, nan]]\nspeed: 1", "waypoints[1]"),
-    ("waypoints: [[0, 0]]\nspeed: -1", "speed"),
-    ("waypoints: [[0, 0]]\nspeed: 1\ncolour: red", "colour"),
-    ("waypoints: [[0, 0]]", "speed"),
-    ("[1, 2]", ""),
-])
+@pytest.mark.parametrize(
+    "text,key",
+    [
+        ("waypoints: []\nspeed: 1", "waypoints"),
+        ("waypoints: [[0, 0], [1, nan]]\nspeed: 1", "waypoints[1]"),
+        ("waypoints: [[0, 0]]\nspeed: -1", "speed"),
+        ("waypoints: [[0, 0]]\nspeed: 1\ncolour: red", "colour"),
+        ("waypoints: [[0, 0]]", "speed"),
+        ("[1, 2]", ""),
+    ],
+)
 def test_bad_path_files_are_refused(tmp_path, text: str, key: str) -> None:
     f = tmp_path / "bad.yaml"
     f.write_text(text)

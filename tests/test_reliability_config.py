@@ -31,12 +31,34 @@ scalars = st.one_of(
     st.integers(min_value=-3, max_value=250),
     st.booleans(),
     st.none(),
-    st.sampled_from(["5e4", "1e-5", "abc", "", "nan", "-inf", "0x10", "1_000", "two_mass",
-                     "one_mass", "open", "closed", "daqp", "piqp", "dynamic", "kinematic",
-                     "follow_path", "fixed", "20", "0.1"]),
+    st.sampled_from(
+        [
+            "5e4",
+            "1e-5",
+            "abc",
+            "",
+            "nan",
+            "-inf",
+            "0x10",
+            "1_000",
+            "two_mass",
+            "one_mass",
+            "open",
+            "closed",
+            "daqp",
+            "piqp",
+            "dynamic",
+            "kinematic",
+            "follow_path",
+            "fixed",
+            "20",
+            "0.1",
+        ]
+    ),
     st.lists(st.integers(), max_size=3),
     st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
 )
+
 
 def valid_values(cls, name: str):
     """Values the field accepts: drawn from its type and range metadata."""
@@ -80,29 +102,39 @@ def section_values(draw):
     if chance(0.05):
         doc[draw(st.sampled_from(["extra", "weight", "1"]))] = {"a": 1}
     if chance(0.15):
-        doc["path"] = draw(st.one_of(
-            st.fixed_dictionaries({
-                "waypoints": st.lists(st.lists(st.floats(min_value=-10, max_value=10),
-                                               min_size=1, max_size=3), max_size=5),
-                "speed": st.one_of(st.floats(0, 2), scalars),
-            }),
-            scalars,
-        ))
+        doc["path"] = draw(
+            st.one_of(
+                st.fixed_dictionaries(
+                    {
+                        "waypoints": st.lists(
+                            st.lists(
+                                st.floats(min_value=-10, max_value=10), min_size=1, max_size=3
+                            ),
+                            max_size=5,
+                        ),
+                        "speed": st.one_of(st.floats(0, 2), scalars),
+                    }
+                ),
+                scalars,
+            )
+        )
     return doc
 
 
 raw_texts = st.one_of(
     st.binary(max_size=200),
     st.text(max_size=200),
-    st.sampled_from([
-        "!!python/object/apply:os.system ['echo pwned']",
-        "weights: !!python/object/new:dict {}",
-        "robot: &a [*a]",
-        "weights: {alpha1: [",
-        "---\n---\n",
-        "\t\tbad indent: [",
-        "controller:\n  horizon: 1e400",
-    ]),
+    st.sampled_from(
+        [
+            "!!python/object/apply:os.system ['echo pwned']",
+            "weights: !!python/object/new:dict {}",
+            "robot: &a [*a]",
+            "weights: {alpha1: [",
+            "---\n---\n",
+            "\t\tbad indent: [",
+            "controller:\n  horizon: 1e400",
+        ]
+    ),
 )
 
 
@@ -133,8 +165,9 @@ def check_document(data) -> None:
     assert time.perf_counter() - start < 60
 
 
-SETTINGS = settings(max_examples=400, deadline=None, derandomize=True,
-                    suppress_health_check=list(HealthCheck))
+SETTINGS = settings(
+    max_examples=400, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 
 
 @SETTINGS
@@ -143,8 +176,9 @@ def test_generated_presets_are_accepted_or_refused_by_key(data) -> None:
     check_document(data)
 
 
-@settings(max_examples=300, deadline=None, derandomize=True,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=300, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 @given(raw_texts)
 def test_generated_files_are_refused_cleanly(raw) -> None:
     try:
@@ -155,12 +189,22 @@ def test_generated_files_are_refused_cleanly(raw) -> None:
     run_briefly(config)
 
 
-@settings(max_examples=400, deadline=None, derandomize=True,
-          suppress_health_check=list(HealthCheck))
-@given(st.lists(st.tuples(st.one_of(st.sampled_from(DOTTED), st.text(max_size=12)),
-                          st.one_of(scalars.map(lambda v: yaml.safe_dump(v).strip()
-                                                .removesuffix("...").strip()),
-                                    st.text(max_size=10))), min_size=1, max_size=4))
+@settings(
+    max_examples=400, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.sampled_from(DOTTED), st.text(max_size=12)),
+            st.one_of(
+                scalars.map(lambda v: yaml.safe_dump(v).strip().removesuffix("...").strip()),
+                st.text(max_size=10),
+            ),
+        ),
+        min_size=1,
+        max_size=4,
+    )
+)
 def test_generated_set_values_are_accepted_or_refused_by_key(pairs) -> None:
     assignments = [f"{k}={v}" for k, v in pairs]
     try:

@@ -38,9 +38,12 @@ def test_random_retuning_a_thousand_times_during_a_run() -> None:
     for k in range(1000):  # retune every period
         w = dataclasses.replace(
             base.weights,
-            alpha1=float(10 ** rng.uniform(-3, 5)), alpha2=float(10 ** rng.uniform(-3, 5)),
-            alpha3=float(10 ** rng.uniform(-3, 6)), alpha4=float(10 ** rng.uniform(-7, 1)),
-            zeta_f=float(rng.uniform(0, 1)))
+            alpha1=float(10 ** rng.uniform(-3, 5)),
+            alpha2=float(10 ** rng.uniform(-3, 5)),
+            alpha3=float(10 ** rng.uniform(-3, 6)),
+            alpha4=float(10 ** rng.uniform(-7, 1)),
+            zeta_f=float(rng.uniform(0, 1)),
+        )
         c = dataclasses.replace(base.controller, horizon=int(rng.choice([1, 2, 5, 10, 20, 40])))
         cfg = dataclasses.replace(base, weights=w, controller=c)
         previous, controller = controller, Controller(cfg)
@@ -62,10 +65,10 @@ def test_extreme_initial_states_recover() -> None:
     cfg = pm.resolve_preset("paper_set1")
     run = pm.runner.Run(cfg, pm.Scenario.named("sharp_turn"), duration=5.0)
     base = np.zeros((3, 2))
-    base[1] = [-3.0, 2.0]   # 3.6 m/s, limit 1.4
-    base[2] = [8.0, -8.0]   # CoP far outside D''
+    base[1] = [-3.0, 2.0]  # 3.6 m/s, limit 1.4
+    base[2] = [8.0, -8.0]  # CoP far outside D''
     body = base.copy()
-    body[0] = [-0.3, 0.4]   # far outside H (0.1 m)
+    body[0] = [-0.3, 0.4]  # far outside H (0.1 m)
     run.simulator.reset(RobotState(base=base, body=body))
     rows = list(run.rows())
     status = [r[18] for r in rows]

@@ -29,8 +29,13 @@ R_TILDE_ROWS = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
 
 
 @functools.cache
-def run(preset: str, scenario: str, *overrides: str, duration: float | None = None,
-        no_pushes: bool = False) -> pm.RunLog:
+def run(
+    preset: str,
+    scenario: str,
+    *overrides: str,
+    duration: float | None = None,
+    no_pushes: bool = False,
+) -> pm.RunLog:
     cfg = pm.resolve_preset(preset)
     if overrides:
         cfg = pm.with_overrides(cfg, list(overrides))
@@ -67,6 +72,7 @@ T_CORNER = 2.0 / 0.6  # s
 
 # ----------------------------------------------------------------------------- the report
 
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory) -> tuple[Path, dict, str]:
     out = tmp_path_factory.mktemp("report")
@@ -85,8 +91,17 @@ def verdict(record: dict, key: str) -> bool | None:
 def test_quick_report_writes_every_file_it_promises(quick) -> None:
     out, record, text = quick
     names = set(record["figures"].values())
-    assert names == {"fig5.png", "fig6.png", "fig7.png", "fig8.png", "fig9.png",
-                     "zeta_sweep.png", "alpha3_tradeoff.png", "high_speed.png", "push.png"}
+    assert names == {
+        "fig5.png",
+        "fig6.png",
+        "fig7.png",
+        "fig8.png",
+        "fig9.png",
+        "zeta_sweep.png",
+        "alpha3_tradeoff.png",
+        "high_speed.png",
+        "push.png",
+    }
     for name in names:
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
@@ -109,9 +124,11 @@ def test_table_has_one_row_per_run_with_the_metrics(quick) -> None:
     assert len(rows) == len(record["runs"])
     log = run("paper_set1", "sharp_turn", duration=QUICK["sharp_turn"])
     m = log.metrics
-    expected = (f"| Fig. 5 | 2-mass, set 1 | paper_set1 | kinematic | {m.tracking_rms:.4f} | "
-                f"{m.max_tracking_error:.4f} | {m.max_cop_octagon_ratio:.3f} | "
-                f"{m.min_support_margin:.4f} | {m.max_body_offset:.4f} | 0 | no |")
+    expected = (
+        f"| Fig. 5 | 2-mass, set 1 | paper_set1 | kinematic | {m.tracking_rms:.4f} | "
+        f"{m.max_tracking_error:.4f} | {m.max_cop_octagon_ratio:.3f} | "
+        f"{m.min_support_margin:.4f} | {m.max_body_offset:.4f} | 0 | no |"
+    )
     assert expected in rows
     # The metrics agree with a computation from the rows (1e-9 m: the same floats).
     assert m.tracking_rms == pytest.approx(np.sqrt(np.mean(error_by_hand(log) ** 2)), abs=1e-9)
@@ -131,6 +148,7 @@ def test_every_claim_is_in_the_text_with_its_verdict(quick) -> None:
 
 
 # ----------------------------------------------------------------------------- Figs. 5-7
+
 
 def test_fig5_base_turns_early_and_body_leans_inside_before_the_corner(quick) -> None:
     log = run("paper_set1", "sharp_turn", duration=QUICK["sharp_turn"])
@@ -154,8 +172,10 @@ def test_cop_stays_within_the_octagon_on_the_kinematic_plant(quick) -> None:
     for key in kinematic:
         assert quick[1]["runs"][key]["metrics"]["max_cop_octagon_ratio"] <= 1.0 + tol, key
     for preset in ("paper_set1", "paper_one_mass"):
-        assert ratio_by_hand(run(preset, "sharp_turn", duration=QUICK["sharp_turn"])).max() \
+        assert (
+            ratio_by_hand(run(preset, "sharp_turn", duration=QUICK["sharp_turn"])).max()
             <= 1.0 + tol
+        )
     for key in ("fig5.cop_inside", "fig7.cop_inside", "fig9.cop_inside"):
         assert verdict(quick[1], key) is True
 
@@ -184,6 +204,7 @@ def test_fig7_one_mass_cop_closer_to_boundary_than_two_mass(quick) -> None:
 
 
 # ----------------------------------------------------------------------------- Fig. 9
+
 
 def _curves_by_hand(log: pm.RunLog) -> list[tuple[float, float]]:
     """(lean inside, max ratio) per curve: rows where the reference heading turns faster
@@ -223,12 +244,14 @@ def test_fig9_body_leans_inside_every_curve_and_cop_near_bound_verdict(quick) ->
 
 # ----------------------------------------------------------------------------- sweeps
 
+
 def test_zeta_zero_keeps_body_straight_and_zeta_one_starts_backwards(quick) -> None:
     a3 = f"weights.alpha3={report.LARGE_ALPHA3:g}"
     z0 = run("paper_set1", "sharp_turn", a3, "weights.zeta_f=0", duration=2.0)
     z1 = run("paper_set1", "sharp_turn", a3, "weights.zeta_f=1", duration=2.0)
-    off0 = np.hypot(z0.columns["body_x"] - z0.columns["base_x"],
-                    z0.columns["body_y"] - z0.columns["base_y"])
+    off0 = np.hypot(
+        z0.columns["body_x"] - z0.columns["base_x"], z0.columns["body_y"] - z0.columns["base_y"]
+    )
     assert off0.max() < 1e-3  # m: straight above the base (set 1 leans 43 mm)
     first = z1.columns["t"] <= 1.0
     assert z1.columns["base_x"][first].min() < -0.005  # m backwards (reference: +x)
@@ -241,8 +264,7 @@ def test_zeta_zero_keeps_body_straight_and_zeta_one_starts_backwards(quick) -> N
 def test_alpha3_tradeoff_verdicts_match_the_runs(quick) -> None:
     rms, margin = [], []
     for a in report.ALPHA3_POINTS_QUICK:
-        log = run("paper_set1", "sharp_turn", f"weights.alpha3={a:g}",
-                  duration=QUICK["sharp_turn"])
+        log = run("paper_set1", "sharp_turn", f"weights.alpha3={a:g}", duration=QUICK["sharp_turn"])
         rms.append(np.sqrt(np.mean(error_by_hand(log) ** 2)))
         margin.append(log.metrics.min_support_margin)
     assert rms[-1] > rms[0] and margin[-1] > margin[0]  # the ends of the trade-off
@@ -253,6 +275,7 @@ def test_alpha3_tradeoff_verdicts_match_the_runs(quick) -> None:
 
 # ----------------------------------------------------------------------------- dynamic plant
 
+
 @needs_dynamic
 def test_fig8_open_loop_drift_verdict_matches_the_runs(quick) -> None:
     d = QUICK["sharp_turn"]
@@ -261,10 +284,21 @@ def test_fig8_open_loop_drift_verdict_matches_the_runs(quick) -> None:
     eo, ec = error_by_hand(op), error_by_hand(cl)
     drift = np.sqrt(np.mean(eo**2)) > np.sqrt(np.mean(ec**2)) and eo[-1] > ec[-1]
     assert verdict(quick[1], "fig8.drift") is bool(drift)
-    jo, jc = (np.sqrt(np.mean(np.sum((np.diff(np.stack([lg.columns["base_ax"],
-                                                         lg.columns["base_ay"]], 1),
-                                               axis=0) / 0.1) ** 2, axis=1)))
-              for lg in (op, cl))
+    jo, jc = (
+        np.sqrt(
+            np.mean(
+                np.sum(
+                    (
+                        np.diff(np.stack([lg.columns["base_ax"], lg.columns["base_ay"]], 1), axis=0)
+                        / 0.1
+                    )
+                    ** 2,
+                    axis=1,
+                )
+            )
+        )
+        for lg in (op, cl)
+    )
     assert verdict(quick[1], "fig8.smoothness") is bool(jo > jc)
 
 
@@ -288,14 +322,16 @@ def test_high_speed_verdicts_match_the_runs(quick) -> None:
 @needs_dynamic
 def test_push_closed_loop_reacts_and_recovers_open_loop_does_not(quick) -> None:
     d = QUICK["push"]
-    logs = {name: run(preset, "push", *ov, duration=d, no_pushes=nop)
-            for name, preset, ov, nop in (
-                ("closed", "paper_set1", ("sim.kind=dynamic",), False),
-                ("closed_u", "paper_set1", ("sim.kind=dynamic",), True),
-                ("open", "paper_open_loop", (), False),
-                ("open_u", "paper_open_loop", (), True))}
-    pos = {k: np.stack([lg.columns["base_x"], lg.columns["base_y"]], 1)
-           for k, lg in logs.items()}
+    logs = {
+        name: run(preset, "push", *ov, duration=d, no_pushes=nop)
+        for name, preset, ov, nop in (
+            ("closed", "paper_set1", ("sim.kind=dynamic",), False),
+            ("closed_u", "paper_set1", ("sim.kind=dynamic",), True),
+            ("open", "paper_open_loop", (), False),
+            ("open_u", "paper_open_loop", (), True),
+        )
+    }
+    pos = {k: np.stack([lg.columns["base_x"], lg.columns["base_y"]], 1) for k, lg in logs.items()}
     closed_dev = pos["closed"] - pos["closed_u"]
     passive = pos["open"] - pos["open_u"]  # open loop: same commands with or without push
     reaction = np.linalg.norm(closed_dev - passive, axis=1)
@@ -304,23 +340,29 @@ def test_push_closed_loop_reacts_and_recovers_open_loop_does_not(quick) -> None:
     dev = np.linalg.norm(closed_dev, axis=1)
     recovered = all(
         np.interp(p.start + 2.0, t, dev) < 0.5 * dev[(t >= p.start) & (t <= p.start + 2.0)].max()
-        for p in logs["closed"].scenario.pushes if p.start + 2.0 <= t[-1])
+        for p in logs["closed"].scenario.pushes
+        if p.start + 2.0 <= t[-1]
+    )
     assert verdict(quick[1], "push.recovery") is bool(recovered)
-    balance = (logs["closed"].metrics.min_support_margin
-               >= logs["open"].metrics.min_support_margin
-               and logs["closed"].columns["tilt"].max() <= logs["open"].columns["tilt"].max())
+    balance = (
+        logs["closed"].metrics.min_support_margin >= logs["open"].metrics.min_support_margin
+        and logs["closed"].columns["tilt"].max() <= logs["open"].columns["tilt"].max()
+    )
     assert verdict(quick[1], "push.balance") is bool(balance)
 
 
 # ----------------------------------------------------------------------------- plumbing
+
 
 def test_missing_dynamic_plant_is_reported_not_faked(monkeypatch, tmp_path) -> None:
     monkeypatch.setattr(report, "dynamic_available", lambda: False)
     exps = [e for e in report.experiments(quick=True) if e.key in ("fig5", "fig8")]
     results = report.run_experiments(exps, progress=False)
     assert set(results.logs) == {"fig5"}
-    assert results.missing == {"fig8_open": report.DYNAMIC_MISSING,
-                               "fig8_closed": report.DYNAMIC_MISSING}
+    assert results.missing == {
+        "fig8_open": report.DYNAMIC_MISSING,
+        "fig8_closed": report.DYNAMIC_MISSING,
+    }
     claims = report.claims_fig8(results)
     assert [c.holds for c in claims] == [None, None]
     assert all("not run" in c.evidence for c in claims)
@@ -346,8 +388,7 @@ def test_first_corner_and_backward_excursion_by_hand() -> None:
     assert corner is not None
     np.testing.assert_allclose(corner.point, [2.0, 0.0])
     assert corner.turn == 1.0 and corner.time == pytest.approx(T_CORNER, abs=1e-12)
-    log = run("paper_set1", "sharp_turn", "weights.alpha3=5e4", "weights.zeta_f=1",
-              duration=2.0)
+    log = run("paper_set1", "sharp_turn", "weights.alpha3=5e4", "weights.zeta_f=1", duration=2.0)
     first = log.columns["t"] <= 1.0
     by_hand = -min(0.0, float((log.columns["base_x"] - log.columns["base_x"][0])[first].min()))
     assert report.backward_excursion(log) == pytest.approx(by_hand, abs=1e-12)

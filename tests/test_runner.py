@@ -28,8 +28,7 @@ def test_rows_are_the_true_state_before_the_command(tmp_path) -> None:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == COLUMNS and tuple(rows[0][:20]) == CSV_COLUMNS
     assert len(rows) == 12
-    np.testing.assert_allclose([float(r[5]) for r in rows[1:]], c["base_x"], rtol=1e-9,
-                               atol=1e-12)
+    np.testing.assert_allclose([float(r[5]) for r in rows[1:]], c["base_x"], rtol=1e-9, atol=1e-12)
 
 
 def test_metrics_match_a_direct_computation() -> None:
@@ -44,16 +43,16 @@ def test_metrics_match_a_direct_computation() -> None:
     assert m.tracking_rms == pytest.approx(np.sqrt(np.mean(err**2)))
     assert m.max_tracking_error == pytest.approx(err.max())
     assert m.max_cop_octagon_ratio == pytest.approx(octagon_ratio(cop_rel, r).max())
-    assert m.min_support_margin == pytest.approx(
-        support_margin(cop, base, c["base_yaw"], r).min())
+    assert m.min_support_margin == pytest.approx(support_margin(cop, base, c["base_yaw"], r).min())
     assert m.solve_us_median == pytest.approx(np.median(c["solve_us"]))
     assert m.periods == len(c["t"]) and m.qp_failures == 0 and m.fell is False
 
 
 def test_streaming_without_keeping_rows(tmp_path) -> None:
     cfg = pm.resolve_preset("default")
-    log = pm.simulate(cfg, pm.Scenario.named("push"), duration=2.0,
-                      csv_path=tmp_path / "s.csv", keep=False)
+    log = pm.simulate(
+        cfg, pm.Scenario.named("push"), duration=2.0, csv_path=tmp_path / "s.csv", keep=False
+    )
     assert len(log.columns["t"]) == 0 and log.metrics.periods == 21
     assert sum(1 for _ in open(tmp_path / "s.csv")) == 22
 

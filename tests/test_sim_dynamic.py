@@ -18,8 +18,14 @@ from pepper_mpc.reference import Push
 from pepper_mpc.sim.dynamic import LYING_TILT, DynamicSimulator
 
 #: Every nonideal effect off: a plant equal to the model but for what a test turns on.
-QUIET = ["sim.kind=dynamic", "sim.slip=0", "sim.slip_noise=0", "sim.encoder_noise=0",
-         "sim.wheel_tracking_error=0", "sim.wheel_acceleration_limit=0"]
+QUIET = [
+    "sim.kind=dynamic",
+    "sim.slip=0",
+    "sim.slip_noise=0",
+    "sim.encoder_noise=0",
+    "sim.wheel_tracking_error=0",
+    "sim.wheel_acceleration_limit=0",
+]
 
 
 def plant(*overrides: str) -> DynamicSimulator:
@@ -32,8 +38,13 @@ def hold(duration: float, velocity=(0.0, 0.0), offset_velocity=(0.0, 0.0)) -> Co
     base[1] = velocity
     body = base.copy()
     body[1] += offset_velocity
-    return Command(duration=duration, base_start=base, body_start=body,
-                   base_jerk=np.zeros(2), body_jerk=np.zeros(2))
+    return Command(
+        duration=duration,
+        base_start=base,
+        body_start=body,
+        base_jerk=np.zeros(2),
+        body_jerk=np.zeros(2),
+    )
 
 
 def at_rest(offset, yaw: float = 0.0) -> RobotState:
@@ -51,17 +62,20 @@ def run_for(sim: DynamicSimulator, seconds: float, command: Command | None = Non
 
 # ----------------------------------------------------------------------------- tipping
 
-@pytest.mark.parametrize("direction, yaw, threshold, edge", [
-    # Front edge (normal +x): the CoM m_c o / M must pass r: o* = M r / m_c = 0.2 m.
-    ((1.0, 0.0), 0.0, 30.0 * 0.09 / 13.5, 0),
-    # Left-rear edge (normal at 120 deg): CoM y beyond r / sin(120 deg).
-    ((0.0, 1.0), 0.0, 30.0 * 0.09 / math.sin(math.radians(120)) / 13.5, 1),
-    # D turns with the yaw: at yaw = pi the front edge faces -x.
-    ((-1.0, 0.0), math.pi, 30.0 * 0.09 / 13.5, 0),
-])
+
+@pytest.mark.parametrize(
+    "direction, yaw, threshold, edge",
+    [
+        # Front edge (normal +x): the CoM m_c o / M must pass r: o* = M r / m_c = 0.2 m.
+        ((1.0, 0.0), 0.0, 30.0 * 0.09 / 13.5, 0),
+        # Left-rear edge (normal at 120 deg): CoM y beyond r / sin(120 deg).
+        ((0.0, 1.0), 0.0, 30.0 * 0.09 / math.sin(math.radians(120)) / 13.5, 1),
+        # D turns with the yaw: at yaw = pi the front edge faces -x.
+        ((-1.0, 0.0), math.pi, 30.0 * 0.09 / 13.5, 0),
+    ],
+)
 @pytest.mark.parametrize("fast", [True, False])
-def test_static_com_beyond_an_edge_falls_and_inside_stays(direction, yaw, threshold, edge,
-                                                          fast):
+def test_static_com_beyond_an_edge_falls_and_inside_stays(direction, yaw, threshold, edge, fast):
     """Hand threshold o* (m) of the body offset for the CoM to reach the edge; 5 % inside
     stays down for 3 s, 5 % beyond falls over that edge and ends lying (pi/2)."""
     d = np.array(direction)
@@ -131,6 +145,7 @@ def test_a_push_beyond_the_gravity_moment_tips_and_the_robot_lands_back():
 
 # ----------------------------------------------------------------------------- wheels
 
+
 def test_a_velocity_step_reaches_63_percent_in_one_lag_time_constant():
     """w' = (u - w) / tau from rest under a step u = 0.1 m/s: w(t) = u (1 - exp(-t/tau)).
     Exact discretisation: equal to round-off (1e-12 m/s)."""
@@ -141,8 +156,7 @@ def test_a_velocity_step_reaches_63_percent_in_one_lag_time_constant():
     assert sim.measure().base[1, 0] == pytest.approx(0.1 * (1 - math.exp(-1)), abs=1e-12)
     sim.step(hold(0.1, velocity=(0.1, 0.0)))
     t = tau + 0.1
-    assert sim.measure().base[1, 0] == pytest.approx(0.1 * (1 - math.exp(-t / tau)),
-                                                     abs=1e-12)
+    assert sim.measure().base[1, 0] == pytest.approx(0.1 * (1 - math.exp(-t / tau)), abs=1e-12)
 
 
 def test_the_acceleration_limit_and_the_tracking_error():
@@ -173,6 +187,7 @@ def test_odometry_drift_over_a_straight_run_equals_slip_times_distance():
 
 
 # ----------------------------------------------------------------------------- body
+
 
 def test_a_steady_push_displaces_the_body_by_force_over_stiffness():
     """m_c o'' = k (o_ref - o) - d o' + F: at rest o = F / k = 30 / 12000 = 2.5 mm (1e-9 m
@@ -220,6 +235,7 @@ def test_encoder_noise_has_its_standard_deviation():
 
 # ----------------------------------------------------------------------------- numerics
 
+
 def commands(count: int, scale: float = 1.0) -> list[Command]:
     """A varied command sequence (quadratic velocity profiles, turning yaw); at scale 1 the
     velocity jumps between periods make the robot tip."""
@@ -230,9 +246,17 @@ def commands(count: int, scale: float = 1.0) -> list[Command]:
         base[1], base[2] = rng.uniform(-0.3, 0.3, 2), rng.uniform(-0.5, 0.5, 2)
         body = base.copy()
         body[1:] += rng.uniform(-0.05, 0.05, (2, 2))
-        out.append(Command(0.1, scale * base, scale * body, scale * rng.uniform(-2, 2, 2),
-                           scale * rng.uniform(-2, 2, 2), yaw_rate=0.2,
-                           yaw_acceleration=rng.uniform(-1, 1)))
+        out.append(
+            Command(
+                0.1,
+                scale * base,
+                scale * body,
+                scale * rng.uniform(-2, 2, 2),
+                scale * rng.uniform(-2, 2, 2),
+                yaw_rate=0.2,
+                yaw_acceleration=rng.uniform(-1, 1),
+            )
+        )
     return out
 
 
@@ -243,8 +267,19 @@ def trajectory(sim: DynamicSimulator, sequence: list[Command]) -> np.ndarray:
     for command in sequence:
         sim.step(command)
         t, m = sim.truth(), sim.measure()
-        rows.append(np.concatenate([t.base.ravel(), t.body.ravel(), t.cop, [t.yaw, t.tilt],
-                                    m.base.ravel(), m.body.ravel(), [m.yaw, m.yaw_rate]]))
+        rows.append(
+            np.concatenate(
+                [
+                    t.base.ravel(),
+                    t.body.ravel(),
+                    t.cop,
+                    [t.yaw, t.tilt],
+                    m.base.ravel(),
+                    m.body.ravel(),
+                    [m.yaw, m.yaw_rate],
+                ]
+            )
+        )
     return np.array(rows)
 
 
@@ -255,14 +290,20 @@ def test_the_fast_path_equals_internal_stepping():
     fast = DynamicSimulator(with_overrides(Config(), ["sim.kind=dynamic"]))
     slow = DynamicSimulator(with_overrides(Config(), ["sim.kind=dynamic"]))
     slow.fast_path = False
-    np.testing.assert_allclose(trajectory(fast, sequence), trajectory(slow, sequence),
-                               atol=1e-10, rtol=0)
+    np.testing.assert_allclose(
+        trajectory(fast, sequence), trajectory(slow, sequence), atol=1e-10, rtol=0
+    )
 
 
 def test_same_seed_identical_different_seeds_differ():
     sequence = commands(20)
-    runs = [trajectory(DynamicSimulator(with_overrides(Config(), [
-        "sim.kind=dynamic", f"sim.seed={seed}"])), sequence) for seed in (7, 7, 8)]
+    runs = [
+        trajectory(
+            DynamicSimulator(with_overrides(Config(), ["sim.kind=dynamic", f"sim.seed={seed}"])),
+            sequence,
+        )
+        for seed in (7, 7, 8)
+    ]
     assert np.array_equal(runs[0], runs[1])
     assert not np.allclose(runs[0], runs[2])
 
@@ -279,6 +320,7 @@ def test_a_different_internal_step_changes_little():
 
 # ----------------------------------------------------------------------------- closed loop
 
+
 @functools.cache
 def run(preset: str, scenario: str, *overrides: str):
     cfg = pm.with_overrides(pm.resolve_preset(preset), ["sim.kind=dynamic", *overrides])
@@ -294,9 +336,13 @@ def test_closed_loop_tracks_while_open_loop_drifts():
     closed, opened = run("paper_set1", "sharp_turn"), run("paper_open_loop", "sharp_turn")
     assert not closed.metrics.fell and not opened.metrics.fell
     assert closed.metrics.tracking_rms < opened.metrics.tracking_rms - 0.02
-    ends = [np.hypot(log.columns["base_x"][-1] - log.columns["ref_x"][-1],
-                     log.columns["base_y"][-1] - log.columns["ref_y"][-1])
-            for log in (closed, opened)]
+    ends = [
+        np.hypot(
+            log.columns["base_x"][-1] - log.columns["ref_x"][-1],
+            log.columns["base_y"][-1] - log.columns["ref_y"][-1],
+        )
+        for log in (closed, opened)
+    ]
     assert ends[0] < ends[1]
     closed0 = run("paper_set1", "sharp_turn", "sim.wheel_tracking_error=0")
     opened0 = run("paper_open_loop", "sharp_turn", "sim.wheel_tracking_error=0")
@@ -311,8 +357,10 @@ def test_push_scenario_closed_loop_recovers():
     tilt = log.columns["tilt"]
     assert tilt.max() > 0.0 and tilt[-20:].max() == 0.0
     assert tilt.max() < math.atan(0.09 / Config().robot.combined_height)  # fall angle
-    calm = pm.simulate(pm.with_overrides(pm.resolve_preset("paper_set1"), ["sim.kind=dynamic"]),
-                       pm.Scenario("calm", log.scenario.path, log.scenario.duration))
+    calm = pm.simulate(
+        pm.with_overrides(pm.resolve_preset("paper_set1"), ["sim.kind=dynamic"]),
+        pm.Scenario("calm", log.scenario.path, log.scenario.duration),
+    )
 
     def end_error(x) -> float:
         c = x.columns

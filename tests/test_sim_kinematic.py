@@ -14,8 +14,9 @@ from pepper_mpc.sim.kinematic import KinematicSimulator
 def test_exact_integration_and_perfect_measurement(rng: np.random.Generator) -> None:
     sim = make_simulator(Config())
     assert isinstance(sim, KinematicSimulator)
-    start = RobotState(base=rng.normal(size=(3, 2)), body=rng.normal(size=(3, 2)), yaw=0.2,
-                       yaw_rate=0.1)
+    start = RobotState(
+        base=rng.normal(size=(3, 2)), body=rng.normal(size=(3, 2)), yaw=0.2, yaw_rate=0.1
+    )
     sim.reset(start)
     jb, jc = rng.normal(size=2), rng.normal(size=2)
     cmd = Command(0.1, start.base, start.body, jb, jc, yaw_rate=0.1, yaw_acceleration=0.5)
@@ -30,8 +31,9 @@ def test_exact_integration_and_perfect_measurement(rng: np.random.Generator) -> 
     assert abs(truth.yaw - (0.2 + 0.1 * T + 0.5 * T * T / 2)) < 1e-14
     np.testing.assert_allclose(sim.measure().base, truth.base)
     assert truth.time == 0.1 and truth.tilt == 0.0 and not truth.fallen
-    np.testing.assert_allclose(truth.cop, cop(truth.base[0], truth.base[2], truth.body[0],
-                                              truth.body[2], Config().robot))
+    np.testing.assert_allclose(
+        truth.cop, cop(truth.base[0], truth.base[2], truth.body[0], truth.body[2], Config().robot)
+    )
 
 
 def test_pushes_do_not_move_the_kinematic_plant() -> None:

@@ -246,18 +246,32 @@ class _Discretisation:
         wheel_acc = out(G[W])
         base_acc = (1.0 - p.slip) * wheel_acc + S[:, N1]
         body_acc = out(G[OV])
-        cop_rel = (p.mc * p.g * S[:, O] - (p.mb * p.l + p.mc * p.h) * base_acc
-                   - p.mc * p.h * body_acc + p.h * push_now) / (p.M * p.g)
+        cop_rel = (
+            p.mc * p.g * S[:, O]
+            - (p.mb * p.l + p.mc * p.h) * base_acc
+            - p.mc * p.h * body_acc
+            + p.h * push_now
+        ) / (p.M * p.g)
         servo = p.k * (S[:, R] - S[:, O]) + p.d * (S[:, Q0] - S[:, OV])
         # The tilt's forcing at the end of each internal step (push F_i still held).
         E = starts[1:]
         body_acc_end = np.einsum("s,nsk->nk", G[OV, :REDUCED], E) + G[OV, F] * push_now
-        base_acc_end = ((1.0 - p.slip) * (np.einsum("s,nsk->nk", G[W, :REDUCED], E)
-                                          + G[W, F] * push_now) + E[:, N1])
+        base_acc_end = (1.0 - p.slip) * (
+            np.einsum("s,nsk->nk", G[W, :REDUCED], E) + G[W, F] * push_now
+        ) + E[:, N1]
         # One matrix for the period: the final state, then per-internal-step outputs.
-        blocks = {"final": starts[n], "cop_rel": cop_rel, "wheel_acc": wheel_acc,
-                  "servo": servo, "o": S[:, O], "base_acc": base_acc, "body_acc": body_acc,
-                  "o_end": E[:, O], "base_acc_end": base_acc_end, "body_acc_end": body_acc_end}
+        blocks = {
+            "final": starts[n],
+            "cop_rel": cop_rel,
+            "wheel_acc": wheel_acc,
+            "servo": servo,
+            "o": S[:, O],
+            "base_acc": base_acc,
+            "body_acc": body_acc,
+            "o_end": E[:, O],
+            "base_acc_end": base_acc_end,
+            "body_acc_end": body_acc_end,
+        }
         self.rows: dict[str, slice] = {}
         at = 0
         for name, block in blocks.items():
@@ -396,17 +410,30 @@ class DynamicSimulator(Simulator):
         body[0] = z[B] + z[O]
         body[1] = base[1] + z[OV]
         body[2] = base_acc + body_acc
-        rel = (p.mc * p.g * z[O] - (p.mb * p.l + p.mc * p.h) * base_acc
-               - p.mc * p.h * body_acc + p.h * force) * (1.0 / (p.M * p.g))
+        rel = (
+            p.mc * p.g * z[O]
+            - (p.mb * p.l + p.mc * p.h) * base_acc
+            - p.mc * p.h * body_acc
+            + p.h * force
+        ) * (1.0 / (p.M * p.g))
         cop = z[B] + rel
         if self.tilt_edge >= 0:
             normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
             base += self._tilt_offsets(-p.r, p.l, normal)
             u_c = float(normal @ z[O]) - p.r
             body += self._tilt_offsets(u_c, p.h, normal)
-        return PlantState(time=self.time, base=base, body=body, yaw=float(self.zy[B]),
-                          yaw_rate=float(self.zy[W]), cop=cop, push_force=force,
-                          tilt=self.tilt, tilt_edge=self.tilt_edge, fallen=self.fallen)
+        return PlantState(
+            time=self.time,
+            base=base,
+            body=body,
+            yaw=float(self.zy[B]),
+            yaw_rate=float(self.zy[W]),
+            cop=cop,
+            push_force=force,
+            tilt=self.tilt,
+            tilt_edge=self.tilt_edge,
+            fallen=self.fallen,
+        )
 
     # ----------------------------------------------------------------- internals
 
@@ -478,9 +505,16 @@ class DynamicSimulator(Simulator):
             self.zy = disc.yaw_maps[first] @ self.zy
         return first
 
-    def _tilt_along(self, disc: _Discretisation, Y: np.ndarray, pushes: np.ndarray,
-                    margins: np.ndarray, cos: np.ndarray, sin: np.ndarray, stop: int
-                    ) -> int | None:
+    def _tilt_along(
+        self,
+        disc: _Discretisation,
+        Y: np.ndarray,
+        pushes: np.ndarray,
+        margins: np.ndarray,
+        cos: np.ndarray,
+        sin: np.ndarray,
+        stop: int,
+    ) -> int | None:
         """Onset, RK4 tilt, landing and falling over internal steps ``0..stop-1``, the
         forcing read from the period's product ``Y``. Returns the internal step in which
         the robot fell, or None."""
@@ -497,8 +531,12 @@ class DynamicSimulator(Simulator):
             normal = np.array([cos[i, self.tilt_edge], sin[i, self.tilt_edge]])
             f_n = float(pushes[i] @ normal)
             start = (float(o[i] @ normal), float(a[i] @ normal), float(q[i] @ normal), f_n)
-            end = (float(o_end[i] @ normal), float(a_end[i] @ normal),
-                   float(q_end[i] @ normal), f_n)
+            end = (
+                float(o_end[i] @ normal),
+                float(a_end[i] @ normal),
+                float(q_end[i] @ normal),
+                f_n,
+            )
             self._tilt_step(disc.h, start, end)
             if self.fallen:
                 return i
@@ -558,8 +596,9 @@ class DynamicSimulator(Simulator):
         wheel_acc, base_acc, body_acc = self._derivatives(disc, z)
         return wheel_acc, base_acc, body_acc
 
-    def _derivatives(self, disc: _Discretisation, z: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _derivatives(
+        self, disc: _Discretisation, z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w', b'', o'' (2,) of the state ``z`` (16, 2) in the current modes."""
         modes = self._servo_modes
         if modes[0] == modes[1]:
@@ -610,12 +649,15 @@ class DynamicSimulator(Simulator):
         the base and push (all at this instant, in this internal step's modes)."""
         p, z = self.p, self.z
         _, base_acc, body_acc = self._derivatives(disc, z)
-        rel = (p.mc * p.g * z[O] - (p.mb * p.l + p.mc * p.h) * base_acc
-               - p.mc * p.h * body_acc + p.h * push) / (p.M * p.g)
+        rel = (
+            p.mc * p.g * z[O]
+            - (p.mb * p.l + p.mc * p.h) * base_acc
+            - p.mc * p.h * body_acc
+            + p.h * push
+        ) / (p.M * p.g)
         return np.array([z[O], base_acc, body_acc, rel, push])
 
-    def _tilt_rhs(self, psi: float, u_c: float, a_n: float, oacc_n: float, f_n: float
-                  ) -> float:
+    def _tilt_rhs(self, psi: float, u_c: float, a_n: float, oacc_n: float, f_n: float) -> float:
         p = self.p
         cos, sin = math.cos(psi), math.sin(psi)
         u_b = -p.r
@@ -634,8 +676,9 @@ class DynamicSimulator(Simulator):
         do, da, dq, df = end[0] - o0, end[1] - a0, end[2] - q0, end[3] - f0
 
         def f(frac: float, psi: float) -> float:
-            return self._tilt_rhs(psi, o0 + frac * do - r, a0 + frac * da, q0 + frac * dq,
-                                  f0 + frac * df)
+            return self._tilt_rhs(
+                psi, o0 + frac * do - r, a0 + frac * da, q0 + frac * dq, f0 + frac * df
+            )
 
         self._rk4(f, h)
         self._after_tilt(end[0] - r)

@@ -23,9 +23,12 @@ class KinematicSimulator(Simulator):
         self.reset(RobotState.at_rest(np.zeros(2)))
 
     def reset(self, state: RobotState) -> None:
-        self._state = RobotState(base=np.array(state.base, dtype=float),
-                                 body=np.array(state.body, dtype=float),
-                                 yaw=float(state.yaw), yaw_rate=float(state.yaw_rate))
+        self._state = RobotState(
+            base=np.array(state.base, dtype=float),
+            body=np.array(state.body, dtype=float),
+            yaw=float(state.yaw),
+            yaw_rate=float(state.yaw_rate),
+        )
         self.time = 0.0
         self.pushes = []
 
@@ -48,5 +51,12 @@ class KinematicSimulator(Simulator):
         s = self._state
         robot = self.config.robot
         p = cop(s.base[0], s.base[2], s.body[0], s.body[2], robot)
-        return PlantState(time=self.time, base=s.base, body=s.body, yaw=s.yaw,
-                          yaw_rate=s.yaw_rate, cop=p, push_force=np.zeros(2))
+        return PlantState(
+            time=self.time,
+            base=s.base,
+            body=s.body,
+            yaw=s.yaw,
+            yaw_rate=s.yaw_rate,
+            cop=p,
+            push_force=np.zeros(2),
+        )
