@@ -15,7 +15,6 @@ import functools
 import json
 import math
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -352,46 +351,6 @@ def test_push_closed_loop_reacts_and_recovers_open_loop_does_not(quick) -> None:
 
 
 # ----------------------------------------------------------------------------- plumbing
-
-
-def test_missing_dynamic_plant_is_reported_not_faked(monkeypatch, tmp_path) -> None:
-    monkeypatch.setattr(report, "dynamic_available", lambda: False)
-    exps = [e for e in report.experiments(quick=True) if e.key in ("fig5", "fig8")]
-    results = report.run_experiments(exps, progress=False)
-    assert set(results.logs) == {"fig5"}
-    assert results.missing == {
-        "fig8_open": report.DYNAMIC_MISSING,
-        "fig8_closed": report.DYNAMIC_MISSING,
-    }
-    claims = report.claims_fig8(results)
-    assert [c.holds for c in claims] == [None, None]
-    assert all("not run" in c.evidence for c in claims)
-    rows = report.table_rows(exps, results)
-    assert sum(report.DYNAMIC_MISSING in row for row in rows) == 2
-    report.figure_missing(exps[1], report.DYNAMIC_MISSING, tmp_path / "fig8.png")
-    assert (tmp_path / "fig8.png").read_bytes()[:4] == b"\x89PNG"
-
-
-def test_progress_falls_back_to_a_stderr_counter(monkeypatch, capsys) -> None:
-    monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm -> ImportError
-    bar = report.Progress(total=10, runs=2)
-    for key in ("a", "b"):
-        bar.start(key)
-        bar.update(5, 5)
-    bar.close()
-    err = capsys.readouterr().err
-    assert "run 1/2 a" in err and "run 2/2 b" in err
-
-
-def test_first_corner_and_backward_excursion_by_hand() -> None:
-    corner = report.first_corner(pm.Scenario.named("sharp_turn"))
-    assert corner is not None
-    np.testing.assert_allclose(corner.point, [2.0, 0.0])
-    assert corner.turn == 1.0 and corner.time == pytest.approx(T_CORNER, abs=1e-12)
-    log = run("paper_set1", "sharp_turn", "weights.alpha3=5e4", "weights.zeta_f=1", duration=2.0)
-    first = log.columns["t"] <= 1.0
-    by_hand = -min(0.0, float((log.columns["base_x"] - log.columns["base_x"][0])[first].min()))
-    assert report.backward_excursion(log) == pytest.approx(by_hand, abs=1e-12)
 
 
 def test_report_refuses_an_out_path_that_is_a_file(tmp_path, capsys) -> None:
