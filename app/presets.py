@@ -122,9 +122,6 @@ class PresetStore:
         e = self.entry(label)
         return load_config(self.shipped()[e.name] if e.shipped else self.user_path(e.name))
 
-    def exists(self, name: str) -> bool:
-        return self.user_path(name).exists()
-
     def save(self, name: str, config: Config, overwrite: bool = False) -> Path:
         """Write ``config`` as the user preset ``name`` (atomically) and return its file.
 

@@ -1,9 +1,10 @@
 """Take the README's picture: the dashboard with the robot mid-turn, in headless Chromium.
 
-``python -m app.screenshot assets/dashboard.png [--time 4.9] [--scenario loop]`` starts a
+``python -m app.screenshot assets/dashboard.png [--time 5.3] [--scenario loop]`` starts a
 dashboard on a free loopback port, paused, runs the loop to ``--time`` seconds of simulated
-time (by default mid-way through the first corner of the dashboard's loop), opens the page
-in Debian's Chromium (``/usr/bin/chromium``, through Playwright) and saves a PNG.
+time (by default 5.3 s: on the dashboard's loop, 2.5 m at 0.5 m/s, the reference turned the
+first corner at 5.0 s and the robot is in the turn), opens the page in Debian's Chromium
+(``/usr/bin/chromium``, through Playwright) and saves a PNG.
 """
 
 from __future__ import annotations

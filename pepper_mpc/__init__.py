@@ -11,6 +11,8 @@ The package is a map of the paper: ``model`` (eqs 1-6), ``prediction`` (eqs 7-12
 (eqs 13-44), ``solvers``, ``controller``, ``reference``, ``sim``, ``runner``, ``metrics``.
 """
 
+from importlib import metadata as _metadata
+
 from .config import (
     Config,
     dump_config,
@@ -27,7 +29,10 @@ from .model import Command, RobotState
 from .reference import Path, Push, Scenario
 from .runner import CSV_COLUMNS, RunLog, simulate
 
-__version__ = "0.1.0"
+try:  # one version: the package metadata, written from pyproject.toml at install
+    __version__ = _metadata.version("pepper-mpc")
+except _metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "CSV_COLUMNS",

@@ -123,7 +123,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def build_parser(command: str | None) -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = _Parser(prog="pepper-mpc", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"pepper-mpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_run(sub)
     sub.add_parser("presets", help="list the shipped presets")
@@ -163,8 +166,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pepper-mpc: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return 1
     except Exception as exc:  # noqa: BLE001 - the contract: internal errors exit 1
         print(f"pepper-mpc: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1

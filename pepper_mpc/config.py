@@ -23,6 +23,7 @@ import dataclasses
 import math
 import re
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
@@ -467,8 +468,16 @@ def with_overrides(config: Config, assignments: list[str], source: str = "--set"
 
 
 def configs_dir() -> Path:
-    """The folder of shipped presets (``configs/`` at the top of the source tree)."""
-    return Path(__file__).resolve().parent.parent / "configs"
+    """The folder of shipped presets: the package data ``pepper_mpc/configs``.
+
+    In the source tree that is a symlink to ``configs/`` at the top; a built wheel carries
+    the files themselves (``pyproject.toml``'s package-data). Read through
+    ``importlib.resources``, so an installed package finds its own copy, never a source tree.
+    """
+    folder = resources.files("pepper_mpc") / "configs"
+    if not isinstance(folder, Path):  # a zipped install: presets are read as files here
+        raise RuntimeError(f"pepper_mpc is installed in an archive ({folder}); install it unzipped")
+    return folder
 
 
 def shipped_presets() -> dict[str, Path]:

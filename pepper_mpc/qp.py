@@ -10,8 +10,8 @@ initial states ``b_0, c_0`` and the reference ``B_ref, B'_ref`` over the horizon
 
 Every objective is written as a residual that is affine in ``X`` and ``theta``,
 ``e = A X + E theta``, so that ``||e||^2 / 2`` has Hessian ``A^T A`` and linear term
-``A^T E theta`` (MATH_NOTES: safer than transcribing the printed blocks, and it carries the
-errata of eqs 11-12, 14 and 24 by construction):
+``A^T E theta`` (docs/MATH_NOTES.md: safer than transcribing the printed blocks, and it
+carries the errata of eqs 11-12, 14 and 24 by construction):
 
 * O1 = ||B' - B'_ref||^2 / 2, with the *velocity* matrices (eq 14's ``U_b`` is a misprint);
 * O2 = ||B - B_ref||^2 / 2;
@@ -27,7 +27,7 @@ Constraints, every row double-sided ``lo <= V X <= hi`` with ``lo, hi = const - 
   ``follow_path`` yaw mode its rows are turned by the predicted yaw and rebuilt each period.
 
 Every row of V is scaled to unit length (bounds scaled alike): the feasible set is the same,
-and solvers' tolerances then act in metres-like units on every row (QP_SOLVERS.md).
+and solvers' tolerances then act in metres-like units on every row (docs/QP_SOLVERS.md).
 
 What is constant for a configuration (Hessian, V, the matrices that map theta to the linear
 term and to the bounds) is built once here; :meth:`MPCProblem.vectors` is the per-period

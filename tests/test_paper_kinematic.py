@@ -1,4 +1,4 @@
-"""The paper's reported behaviours (MATH_NOTES.md) that hold on a kinematic plant.
+"""The paper's reported behaviours (docs/MATH_NOTES.md) that hold on a kinematic plant.
 
 Every scenario with every paper preset stays within the constraints; then one test per
 claim of Section IV, each measured on the run's own rows.

@@ -6,18 +6,10 @@ import numpy as np
 import pytest
 
 from pepper_mpc.config import RobotConfig
-from pepper_mpc.model import cop, transition
+from pepper_mpc.model import cop
 from pepper_mpc.prediction import CopPrediction, Prediction
 
-
-def rollout(s0: np.ndarray, jerks: np.ndarray, T: float) -> np.ndarray:
-    """States (N, 3) after each period, one axis, by iterating eq 6."""
-    A, B = transition(T)
-    out, s = [], s0.copy()
-    for j in jerks:
-        s = A @ s + B * j
-        out.append(s)
-    return np.array(out)
+from .helpers import rollout
 
 
 @pytest.mark.parametrize("N,T", [(1, 0.1), (5, 0.05), (20, 0.1), (37, 0.2)])

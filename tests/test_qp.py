@@ -13,7 +13,7 @@ from pepper_mpc.model import cop
 from pepper_mpc.qp import MPCProblem
 from pepper_mpc.solvers import make_backend
 
-from .test_prediction import rollout
+from .helpers import rollout
 
 
 def make_config(model: str = "two_mass", N: int = 8, **weights) -> Config:

@@ -1,9 +1,8 @@
-"""Extreme states, random retuning and long runs (issue 8), through the Python API."""
+"""Runs at the edges: extreme states, random retuning, long streams, a toppling push."""
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path as FilePath
 
 import numpy as np
 
@@ -12,13 +11,7 @@ from pepper_mpc.controller import FAILURE_STATUSES, Controller
 from pepper_mpc.model import RobotState
 from pepper_mpc.sim import make_simulator
 
-
-def rss_bytes() -> int:
-    """Resident set size of this process (Linux)."""
-    for line in FilePath("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) * 1024
-    raise RuntimeError("no VmRSS")
+from .helpers import rss_bytes
 
 
 def laps(duration: float) -> pm.Scenario:

@@ -1,4 +1,4 @@
-"""Bad configuration, generated: presets and --set values, valid and not (issue 8).
+"""Generated configuration: presets and --set values, valid and not.
 
 Every generated input is either accepted, and then a controller is built and runs a few
 periods on the kinematic plant, or refused with the library's own ConfigError naming the

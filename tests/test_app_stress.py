@@ -1,4 +1,4 @@
-"""Reliability and security of the dashboard (issue 8, dashboard half).
+"""The dashboard under stress: long runs, killed saves, hostile names and files, concurrency.
 
 * Long run: three real browser clients (headless Chromium) watch the dashboard for three
   simulated minutes at 8x; the server's memory (RSS of this process, which hosts it) and every
@@ -45,6 +45,8 @@ from app.presets import MAX_NAME_LENGTH, PresetStore
 from pepper_mpc.config import MAX_PRESET_BYTES, Config, default_config, dump_config, load_config
 from pepper_mpc.errors import ConfigError
 
+from .helpers import rss_bytes
+
 ROOT = Path(__file__).resolve().parent.parent
 #: Figures printed for the notes (run with ``-s`` to see them).
 FIGURES: dict[str, str] = {}
@@ -53,14 +55,6 @@ FIGURES: dict[str, str] = {}
 def _figure(key: str, text: str) -> None:
     FIGURES[key] = text
     print(f"\n[figure] {key}: {text}")
-
-
-def rss_bytes(pid: int | str = "self") -> int:
-    """Resident set size of a process (Linux ``/proc``)."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) * 1024
-    raise RuntimeError("no VmRSS")
 
 
 def _wait(predicate, timeout: float = 15.0, step: float = 0.02) -> bool:
