@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import importlib.util
 import math
 import threading
 import time
@@ -54,9 +53,10 @@ from pepper_mpc.geometry import (
     triangle_vertices,
 )
 from pepper_mpc.model import Command, RobotState
-from pepper_mpc.reference import SCENARIOS, Path, Push, ReferenceWindow, Scenario
+from pepper_mpc.reference import Path, ReferenceWindow
 from pepper_mpc.runner import COLUMNS, csv_text, row_values
-from pepper_mpc.sim import PlantState, Simulator, make_simulator
+from pepper_mpc.scenarios import SCENARIOS, Scenario
+from pepper_mpc.sim import PlantState, Push, Simulator, make_simulator
 from pepper_mpc.solvers import available_backends
 
 from .robot_mesh import RobotPose, quat_about, robot_pose
@@ -100,11 +100,6 @@ _PLOT_COLUMNS = (
     "solve_us",
 )
 _PLOT_INDEX = tuple(_COL[name] for name in _PLOT_COLUMNS)
-
-
-def dynamic_available() -> bool:
-    """Whether the dynamic plant (``pepper_mpc/sim/dynamic.py``) is installed."""
-    return importlib.util.find_spec("pepper_mpc.sim.dynamic") is not None
 
 
 def ground_point(
@@ -637,12 +632,6 @@ class Session:
                 f"QP solver {config.controller.solver!r} is not installed "
                 f"(available: {', '.join(available_backends())})",
                 "controller.solver",
-                "dashboard",
-            )
-        if config.sim.kind == "dynamic" and not dynamic_available():
-            raise ConfigError(
-                "the dynamic simulator is not available in this installation",
-                "sim.kind",
                 "dashboard",
             )
 

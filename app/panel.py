@@ -24,12 +24,12 @@ import viser.uplot
 
 from pepper_mpc.config import Config
 from pepper_mpc.errors import ConfigError, PepperMPCError
+from pepper_mpc.sim import SIMULATORS
 from pepper_mpc.solvers import available_backends
 
 from .backend import (
     Session,
     Snapshot,
-    dynamic_available,
     ground_point,
     scenario_names,
 )
@@ -167,10 +167,7 @@ CONTROLLER = [
         "kind",
         "simulator",
         "dropdown",
-        options={
-            "kinematic": "kinematic",
-            **({"dynamic": "dynamic"} if dynamic_available() else {}),
-        },
+        options={kind: kind for kind in SIMULATORS},
     ),
     Field(
         "controller",
@@ -418,7 +415,7 @@ class Panel:
             self.weights = _Bound(self, gui, WEIGHTS, ghost=False)
         with gui.add_folder("Controller"):
             self.controller = _Bound(self, gui, CONTROLLER, ghost=False)
-        with gui.add_folder("Push (dynamic simulator)", visible=dynamic_available()) as f:
+        with gui.add_folder("Push (dynamic simulator)") as f:
             self.push_folder = f
             self.push_dir = gui.add_slider("push direction (deg)", -180, 180, 15, 90)
             self.push_force = gui.add_slider("push strength (N)", 0, 600, 10, 100)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from pepper_mpc.geometry import triangle_edge_normals
+from pepper_mpc.geometry import WHEEL_ANGLES, triangle_edge_normals
 
 #: Height (m) of the joint about which the upper group leans (top of the base skirt).
 PIVOT_HEIGHT = 0.27
@@ -88,7 +88,7 @@ def pepper_parts(wheel_radius_from_center: float = 0.18) -> list[Part]:
             circumradius of D for the default ``r = 0.09 m`` (twice the inradius).
     """
     wr = wheel_radius_from_center
-    wheel_angles = np.radians([-60.0, 60.0, 180.0])  # as geometry.triangle_vertices
+    wheel_angles = WHEEL_ANGLES
     corners = wr * 0.72 * np.column_stack([np.cos(wheel_angles), np.sin(wheel_angles)])
     # Base skirt: rounded triangle, wide at the floor and narrowing to the knee.
     skirt_pts = np.vstack(

@@ -26,8 +26,10 @@ from .config import (
 from .controller import Controller, Plan
 from .errors import ConfigError, PepperMPCError, SolverUnavailableError
 from .model import Command, RobotState
-from .reference import Path, Push, Scenario
+from .reference import Path
 from .runner import CSV_COLUMNS, RunLog, simulate
+from .scenarios import Scenario
+from .sim import Push
 
 try:  # one version: the package metadata, written from pyproject.toml at install
     __version__ = _metadata.version("pepper-mpc")

@@ -52,13 +52,14 @@ from typing import Any
 import numpy as np
 
 from .config import Config, default_config, with_overrides
-from .controller import Controller
+from .controller import Controller, PlanStatus
 from .errors import ConfigError
 from .files import atomic_write_text
 from .model import Command, RobotState
 from .qp import MPCProblem
-from .reference import ReferenceWindow, Scenario
+from .reference import ReferenceWindow
 from .runner import Run
+from .scenarios import Scenario
 from .sim import make_simulator
 from .solvers import PiqpBackend
 
@@ -196,7 +197,7 @@ class ControllerVariant(Variant):
     def step(self, state, window):
         plan = self.controller.step(state, window)
         build = self.controller.last_build_time
-        self.failures += plan.status != "solved"
+        self.failures += plan.status != PlanStatus.SOLVED
         shortcut = plan.solver_status == "shortcut"
         self.shortcuts += shortcut
         self.took_shortcut.append(shortcut)
@@ -465,7 +466,7 @@ def measure_changes_single_thread(repeats: int) -> dict[str, Any] | str:
     code = (
         "import json, sys; from pepper_mpc.bench import SCENARIO, measure_changes; "
         "from pepper_mpc.config import default_config; "
-        "from pepper_mpc.reference import Scenario; "
+        "from pepper_mpc.scenarios import Scenario; "
         "print(json.dumps(measure_changes(default_config(), Scenario.named(SCENARIO), "
         "int(sys.argv[1]))))"
     )

@@ -78,8 +78,8 @@ def _add_run(sub) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from . import __version__
     from .config import config_to_dict, resolve_preset, with_overrides
-    from .reference import Scenario
     from .runner import simulate
+    from .scenarios import Scenario
 
     config = resolve_preset(args.preset)
     if args.set:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -42,8 +43,19 @@ from .yaw import desired_headings, plan_yaw
 
 #: Largest row violation (unit-length rows, so about metres) accepted from a solver.
 FEASIBILITY_TOLERANCE = 1e-6
+
+
+class PlanStatus(StrEnum):
+    """What a period's plan is (a ``str``: the CSV's ``qp_status`` text is the value)."""
+
+    SOLVED = "solved"
+    FALLBACK = "fallback"
+    FALLBACK_UNCONSTRAINED = "fallback_unconstrained"
+    HOLD = "hold"
+
+
 #: Plan statuses that count as a QP failure in the metrics.
-FAILURE_STATUSES = ("fallback", "fallback_unconstrained", "hold")
+FAILURE_STATUSES = (PlanStatus.FALLBACK, PlanStatus.FALLBACK_UNCONSTRAINED, PlanStatus.HOLD)
 
 
 @dataclass(frozen=True)
@@ -61,7 +73,7 @@ class Plan:
         yaw: (N,) planned yaw at the horizon's samples (rad).
     """
 
-    status: str
+    status: PlanStatus
     solver_status: str
     iterations: int
     solve_time: float
@@ -281,26 +293,26 @@ class Controller:
 
     def _solve(
         self, theta: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, usable: bool
-    ) -> tuple[np.ndarray, str, str, int]:
+    ) -> tuple[np.ndarray, PlanStatus, str, int]:
         """(x, status, solver_status, iterations), never a non-finite x."""
         n = self.problem.size
         if not usable:
-            return np.zeros(n), "hold", "not solved: state not finite", 0
+            return np.zeros(n), PlanStatus.HOLD, "not solved: state not finite", 0
         x_u = self._unconstrained_map @ theta
         if self.shortcut and self._feasible(x_u, lo, hi):
-            return x_u, "solved", "shortcut", 0
+            return x_u, PlanStatus.SOLVED, "shortcut", 0
         result = self.backend.solve(g, lo, hi)
         if result.ok and self._feasible(result.x, lo, hi, FEASIBILITY_TOLERANCE):
-            return result.x, "solved", result.status, result.iterations
+            return result.x, PlanStatus.SOLVED, result.status, result.iterations
         solver_status = result.status if not result.ok else "violates rows"
         if self._soft is None:
             self._soft = _SoftQP(self.problem.hessian, self._constraints)
         x_soft = self._soft.solve(g, lo, hi)
         if x_soft is not None and np.isfinite(x_soft).all():
-            return x_soft, "fallback", solver_status, result.iterations
+            return x_soft, PlanStatus.FALLBACK, solver_status, result.iterations
         if np.isfinite(x_u).all():
-            return x_u, "fallback_unconstrained", solver_status, result.iterations
-        return np.zeros(n), "hold", solver_status, result.iterations
+            return x_u, PlanStatus.FALLBACK_UNCONSTRAINED, solver_status, result.iterations
+        return np.zeros(n), PlanStatus.HOLD, solver_status, result.iterations
 
     def _feasible(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = 1e-9) -> bool:
         v = self._constraints @ x

@@ -23,6 +23,17 @@ import numpy as np
 #: Normals of the four double-sided octagon rows, in the order of eq 29 (x, y, x+y, x-y).
 OCTAGON_NORMALS = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
 OCTAGON_NORMALS.flags.writeable = False
+#: Directions (rad, base frame) of the wheel contacts, D's vertices: the two front wheels
+#: at -60 and 60 deg, the rear wheel at 180 deg. The one place these angles are written.
+WHEEL_ANGLES = np.radians([-60.0, 60.0, 180.0])
+WHEEL_ANGLES.flags.writeable = False
+#: Directions (rad, base frame) of the outward normals of D's edges: edge 0 the front edge
+#: (between the front wheels), edges 1 and 2 the left-rear and right-rear edges.
+EDGE_ANGLES = np.radians([0.0, 120.0, 240.0])
+EDGE_ANGLES.flags.writeable = False
+#: Those normals (3, 2) in the base frame.
+EDGE_NORMALS = np.stack([np.cos(EDGE_ANGLES), np.sin(EDGE_ANGLES)], axis=1)
+EDGE_NORMALS.flags.writeable = False
 
 
 def octagon_half_widths(r: float) -> np.ndarray:
@@ -61,8 +72,7 @@ def triangle_vertices(center: np.ndarray, yaw: float, r: float) -> np.ndarray:
     The circumradius of an equilateral triangle is twice its inradius. In the base frame the
     vertices are at angles 60 deg and -60 deg (front wheels) and 180 deg (rear wheel).
     """
-    angles = np.radians([-60.0, 60.0, 180.0])
-    local = 2.0 * r * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    local = 2.0 * r * np.stack([np.cos(WHEEL_ANGLES), np.sin(WHEEL_ANGLES)], axis=1)
     return np.asarray(center, dtype=float) + local @ rotation(yaw).T
 
 
@@ -72,7 +82,7 @@ def triangle_edge_normals(yaw: float) -> np.ndarray:
     Edge 0 is the front edge (between the front wheels), edges 1 and 2 the left-rear and
     right-rear edges; each normal points away from the opposite vertex.
     """
-    angles = np.radians([0.0, 120.0, 240.0]) + yaw
+    angles = EDGE_ANGLES + yaw
     return np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
 
@@ -91,19 +101,10 @@ def support_margin(
     # Express d in the base frame.
     c, s = np.cos(yaw), np.sin(yaw)
     local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
-    angles = np.radians([0.0, 120.0, 240.0])
-    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    edge = r - local @ normals.T  # distance inside each edge's half plane
+    edge = r - local @ EDGE_NORMALS.T  # distance inside each edge's half plane
     inside = edge.min(axis=-1)
     # Outside: distance to the nearest point of the triangle.
-    verts = (
-        2.0
-        * r
-        * np.stack(
-            [np.cos(np.radians([-60.0, 60.0, 180.0])), np.sin(np.radians([-60.0, 60.0, 180.0]))],
-            axis=1,
-        )
-    )
+    verts = 2.0 * r * np.stack([np.cos(WHEEL_ANGLES), np.sin(WHEEL_ANGLES)], axis=1)
     best = np.full(local.shape[:-1], np.inf)
     for i in range(3):
         a, b = verts[i], verts[(i + 1) % 3]
@@ -112,12 +113,6 @@ def support_margin(
         nearest = a + t[..., None] * ab
         best = np.minimum(best, np.linalg.norm(local - nearest, axis=-1))
     return np.where(inside >= 0.0, inside, -best)
-
-
-def most_violated_edge(point: np.ndarray, center: np.ndarray, yaw: float, r: float) -> int:
-    """Index of the edge of D whose half plane ``point`` violates most (or is closest to)."""
-    d = np.asarray(point, dtype=float) - np.asarray(center, dtype=float)
-    return int(np.argmax(triangle_edge_normals(yaw) @ d - r))
 
 
 def rectangle_vertices(center: np.ndarray, yaw: float, kx: float, ky: float) -> np.ndarray:

@@ -19,13 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .controller import FAILURE_STATUSES
-from .geometry import octagon_half_widths, support_margin
-
-# D's edge normals (3, 2) in the base frame, built as geometry.support_margin builds them
-# (and used transposed like there: the same matmul gives the same bits).
-_EDGE_NORMALS = np.stack(
-    [np.cos(np.radians([0.0, 120.0, 240.0])), np.sin(np.radians([0.0, 120.0, 240.0]))], axis=1
-)
+from .geometry import EDGE_NORMALS, octagon_half_widths, support_margin
 
 
 def point_octagon_ratio(x: float, y: float, half: tuple[float, float, float, float]) -> float:
@@ -48,7 +42,7 @@ def point_support_margin(point: np.ndarray, center: np.ndarray, yaw: float, r: f
     d0, d1 = point[0] - center[0], point[1] - center[1]
     c, s = np.cos(yaw), np.sin(yaw)
     local = np.array([c * d0 + s * d1, -s * d0 + c * d1])  # in the base frame
-    inside = float((r - local @ _EDGE_NORMALS.T).min())
+    inside = float((r - local @ EDGE_NORMALS.T).min())  # as support_margin: the same bits
     if inside >= 0.0:
         return inside
     return float(support_margin(point, center, yaw, r))

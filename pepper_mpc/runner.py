@@ -27,7 +27,7 @@ from .controller import Controller, Plan
 from .files import commit_temporary, discard_temporary, open_temporary
 from .metrics import Metrics, MetricsAccumulator
 from .model import RobotState
-from .reference import Scenario
+from .scenarios import Scenario
 from .sim import PlantState, Simulator, make_simulator
 
 #: The CSV contract (other tools rely on it exactly); extra columns only after these.

@@ -27,8 +27,9 @@ from pepper_mpc.controller import Controller
 from pepper_mpc.errors import ConfigError
 from pepper_mpc.geometry import octagon_vertices, triangle_vertices
 from pepper_mpc.model import RobotState
-from pepper_mpc.reference import Path, Scenario
+from pepper_mpc.reference import Path
 from pepper_mpc.runner import COLUMNS
+from pepper_mpc.scenarios import Scenario
 from pepper_mpc.sim.kinematic import KinematicSimulator
 from pepper_mpc.solvers import SolveResult
 
@@ -302,15 +303,6 @@ def test_ground_point() -> None:
     assert ground_point((0.0, 0.0, 2.0), (1.0, 0.0, 0.5)) is None
 
 
-def test_dynamic_refused_when_missing(monkeypatch: pytest.MonkeyPatch) -> None:
-    import app.backend as backend
-
-    monkeypatch.setattr(backend, "dynamic_available", lambda: False)
-    session = _session()
-    with pytest.raises(ConfigError, match="sim.kind"):
-        session.update_config({"sim": {"kind": "dynamic"}})
-
-
 def test_scenario_load_restarts_on_its_path() -> None:
     session = _session()
     for _ in range(5):
@@ -368,10 +360,6 @@ def test_open_loop_weight_change_continues_the_prediction() -> None:
     np.testing.assert_allclose(got, np.array(bases), atol=1e-12)
 
 
-@pytest.mark.skipif(
-    not __import__("app.backend").backend.dynamic_available(),
-    reason="the dynamic plant is not installed",
-)
 def test_push_on_the_dynamic_plant_tips_and_fells_the_robot() -> None:
     config = dataclasses.replace(default_config(), path=STRAIGHT)
     session = Session(config, playing=False)

@@ -17,8 +17,9 @@ from app.backend import Session
 from pepper_mpc.cli import main as cli_main
 from pepper_mpc.config import PathConfig, default_config, resolve_preset
 from pepper_mpc.errors import ConfigError
-from pepper_mpc.reference import Path, Scenario
+from pepper_mpc.reference import Path
 from pepper_mpc.runner import COLUMNS
+from pepper_mpc.scenarios import Scenario
 
 STRAIGHT = PathConfig(waypoints=((0.0, 0.0), (2.0, 0.0)), speed=0.5, closed=False)
 

@@ -24,7 +24,7 @@ from pepper_mpc.metrics import point_octagon_ratio, point_support_margin
 from pepper_mpc.model import RobotState, integrate
 from pepper_mpc.qp import MPCProblem
 from pepper_mpc.reference import Path as RefPath
-from pepper_mpc.reference import Scenario
+from pepper_mpc.scenarios import Scenario
 
 VARIANTS = (
     "baseline",

@@ -114,8 +114,8 @@ def test_failed_qp_falls_back_to_the_soft_qp_and_never_nan() -> None:
 
 def test_infeasible_states_recover_through_the_soft_qp() -> None:
     """CoP outside D'', body outside H, base above its velocity limit: fallback, then normal."""
-    from pepper_mpc.reference import Scenario
     from pepper_mpc.runner import Run
+    from pepper_mpc.scenarios import Scenario
 
     cfg = Config()
     scenario = Scenario.named("sharp_turn")

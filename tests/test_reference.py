@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from pepper_mpc.errors import ConfigError
-from pepper_mpc.reference import SCENARIOS, Path, Scenario
+from pepper_mpc.reference import Path
+from pepper_mpc.scenarios import SCENARIOS, Scenario
 
 
 def test_point_moves_at_speed_along_the_polyline() -> None:

@@ -14,7 +14,7 @@ import pytest
 import pepper_mpc as pm
 from pepper_mpc.config import Config, with_overrides
 from pepper_mpc.model import Command, RobotState
-from pepper_mpc.reference import Push
+from pepper_mpc.sim import Push
 from pepper_mpc.sim.dynamic import LYING_TILT, DynamicSimulator
 
 #: Every nonideal effect off: a plant equal to the model but for what a test turns on.

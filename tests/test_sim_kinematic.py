@@ -6,8 +6,7 @@ import numpy as np
 
 from pepper_mpc.config import Config
 from pepper_mpc.model import Command, RobotState, cop, integrate
-from pepper_mpc.reference import Push
-from pepper_mpc.sim import make_simulator
+from pepper_mpc.sim import Push, make_simulator
 from pepper_mpc.sim.kinematic import KinematicSimulator
 
 
@@ -43,3 +42,27 @@ def test_pushes_do_not_move_the_kinematic_plant() -> None:
     zero = np.zeros(2)
     sim.step(Command(0.1, np.zeros((3, 2)), np.zeros((3, 2)), zero, zero))
     np.testing.assert_allclose(sim.truth().base, 0.0)
+
+
+def test_simulator_registry_builds_registered_plants_lazily() -> None:
+    """A plant joins make_simulator by registering (no edit of sim/base.py); a string
+    registration is imported only when made; an unknown kind is refused by name."""
+    import dataclasses
+
+    import pytest
+
+    from pepper_mpc.errors import ConfigError
+    from pepper_mpc.sim import SIMULATORS, register_simulator
+
+    cfg = Config()
+    assert isinstance(make_simulator(cfg), KinematicSimulator)
+    toy = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, kind="toy"))
+    try:
+        register_simulator("toy", "pepper_mpc.sim.kinematic:KinematicSimulator")
+        assert isinstance(SIMULATORS["toy"], str)
+        assert isinstance(make_simulator(toy), KinematicSimulator)
+        assert SIMULATORS["toy"] is KinematicSimulator
+    finally:
+        SIMULATORS.pop("toy", None)
+    with pytest.raises(ConfigError, match="unknown simulator 'toy'"):
+        make_simulator(toy)

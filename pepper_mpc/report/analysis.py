@@ -17,8 +17,8 @@ import numpy as np
 
 from .. import metrics
 from ..geometry import octagon_half_widths
-from ..reference import Scenario
 from ..runner import RunLog
+from ..scenarios import Scenario
 
 #: Half width (s) of the window around the first corner in which "the turn" is measured.
 TURN_WINDOW = 1.5

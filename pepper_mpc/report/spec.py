@@ -18,8 +18,8 @@ from pathlib import Path as FilePath
 from typing import Any
 
 from ..config import Config, config_from_dict, resolve_preset
-from ..reference import Scenario
 from ..runner import RunLog
+from ..scenarios import Scenario
 
 
 @dataclass(frozen=True)

@@ -3,19 +3,38 @@
 A simulator owns the *true* state of the robot. Each control period the runner reads
 :meth:`Simulator.truth` (logged), :meth:`Simulator.measure` (what the controller sees:
 odometry and encoders), then hands the period's :class:`~pepper_mpc.model.Command` to
-:meth:`Simulator.step`. Pushes are scheduled with :meth:`Simulator.add_push`.
+:meth:`Simulator.step`. Pushes (:class:`Push`) are scheduled with :meth:`Simulator.add_push`.
+
+Plants join :data:`SIMULATORS` with :func:`register_simulator` (the kinematic and dynamic
+ones in ``pepper_mpc/sim/__init__.py``); :func:`make_simulator` builds the one
+``config.sim.kind`` names. A registration may name its class as ``"module:Class"``, imported
+only when that plant is made (for plants with optional dependencies).
 """
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..config import Config
+from ..errors import ConfigError
 from ..model import Command, RobotState
-from ..reference import Push
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal force (N) on the upper body from ``start`` (s) for ``duration`` (s)."""
+
+    start: float
+    duration: float
+    force: tuple[float, float]
+
+    def active(self, t: float) -> bool:
+        return self.start <= t < self.start + self.duration
 
 
 @dataclass(frozen=True)
@@ -82,12 +101,26 @@ class Simulator(ABC):
         return total
 
 
+#: A plant's factory: a callable ``(config) -> Simulator`` (usually the class), or its
+#: ``"module:attribute"`` name, imported when first made.
+SimulatorFactory = Callable[[Config], Simulator] | str
+#: ``sim.kind`` -> factory. Join with :func:`register_simulator`.
+SIMULATORS: dict[str, SimulatorFactory] = {}
+
+
+def register_simulator(kind: str, factory: SimulatorFactory) -> None:
+    """Make ``sim.kind: kind`` build ``factory(config)`` (replacing any earlier entry)."""
+    SIMULATORS[kind] = factory
+
+
 def make_simulator(config: Config) -> Simulator:
-    """The simulator named by ``config.sim.kind``."""
-    if config.sim.kind == "dynamic":
-        from .dynamic import DynamicSimulator
-
-        return DynamicSimulator(config)
-    from .kinematic import KinematicSimulator
-
-    return KinematicSimulator(config)
+    """The simulator named by ``config.sim.kind`` (see :data:`SIMULATORS`)."""
+    kind = config.sim.kind
+    if kind not in SIMULATORS:
+        known = ", ".join(SIMULATORS)
+        raise ConfigError(f"unknown simulator {kind!r} (known: {known})", "sim.kind")
+    factory = SIMULATORS[kind]
+    if isinstance(factory, str):
+        module, _, attribute = factory.partition(":")
+        factory = SIMULATORS[kind] = getattr(importlib.import_module(module), attribute)
+    return factory(config)

@@ -118,11 +118,12 @@ deterministic for a given seed.
 from __future__ import annotations
 
 import math
+from enum import StrEnum
 
 import numpy as np
 
 from ..config import Config
-from ..geometry import triangle_edge_normals
+from ..geometry import EDGE_ANGLES, triangle_edge_normals
 from ..model import Command, RobotState
 from .base import PlantState, Simulator
 
@@ -133,7 +134,37 @@ STATE_SIZE = 16
 REDUCED = 15
 #: Tilt at which a fallen robot lies on the ground (rad).
 LYING_TILT = math.pi / 2
-_EDGE_ANGLES = np.radians([0.0, 120.0, 240.0])
+
+
+class WheelMode(StrEnum):
+    """How the wheel velocity moves over an internal step (item 1)."""
+
+    LAG = "lag"  # w' = ((1 - e) u - w) / tau
+    FOLLOW = "follow"  # tau = 0: w = (1 - e) u
+    HOLD = "hold"  # at the acceleration limit: w' held (the WH state)
+
+
+class ServoMode(StrEnum):
+    """How the upper-body servo acts over an internal step, per axis (item 4)."""
+
+    SPRING = "spring"  # k, d toward the reference offset
+    FORCE = "force"  # at the force limit: held in the F state with the push
+    RIGID = "rigid"  # k = 0: the offset is its reference
+
+
+def cop_offset(p: _Params, offset, base_acc, body_acc, push):
+    """CoP minus base (item 5), ``(m_c g o - (m_b l + m_c h) b'' - m_c h o'' + h F) / (M g)``.
+
+    The one place this formula is written: the arguments are the offset ``o``, base and
+    offset accelerations and the push, as arrays (2,) of values or as rows of the linear
+    maps of :class:`_Discretisation` (anything that scales and adds).
+    """
+    return (
+        p.mc * p.g * offset
+        - (p.mb * p.l + p.mc * p.h) * base_acc
+        - p.mc * p.h * body_acc
+        + p.h * push
+    ) * (1.0 / (p.M * p.g))
 
 
 def expm(A: np.ndarray) -> np.ndarray:
@@ -176,7 +207,7 @@ class _Params:
         self.rigid = self.k <= 0.0
 
 
-def generator(p: _Params, slip: float, wheel: str, servo: str) -> np.ndarray:
+def generator(p: _Params, slip: float, wheel: WheelMode, servo: ServoMode) -> np.ndarray:
     """Continuous-time matrix ``A`` (16, 16) of ``z' = A z`` for one axis.
 
     Args:
@@ -188,23 +219,23 @@ def generator(p: _Params, slip: float, wheel: str, servo: str) -> np.ndarray:
             or ``rigid`` (o follows o_ref exactly).
     """
     A = np.zeros((STATE_SIZE, STATE_SIZE))
-    if wheel == "lag":
+    if wheel == WheelMode.LAG:
         A[W, U0], A[W, W] = p.wheel_gain / p.tau, -1.0 / p.tau
-    elif wheel == "follow":
+    elif wheel == WheelMode.FOLLOW:
         A[W, U1] = p.wheel_gain
     else:
         A[W, WH] = 1.0
     base_acc = (1.0 - slip) * A[W] + np.eye(STATE_SIZE)[N1]
     A[B, W], A[B, N0] = 1.0 - slip, 1.0
     A[OD, W] = 1.0
-    if servo == "rigid":
+    if servo == ServoMode.RIGID:
         A[O, Q0] = 1.0
         A[OV, Q1] = 1.0
     else:
         A[O, OV] = 1.0
         A[OV] = -base_acc
         A[OV, F] += 1.0 / p.mc
-        if servo == "spring":
+        if servo == ServoMode.SPRING:
             A[OV, R] += p.k / p.mc
             A[OV, O] -= p.k / p.mc
             A[OV, Q0] += p.d / p.mc
@@ -221,11 +252,11 @@ class _Discretisation:
 
     def __init__(self, p: _Params, n: int, h: float) -> None:
         self.n, self.h = n, h
-        wheel = "lag" if p.tau > 0 else "follow"
-        self.nominal = (wheel, "rigid" if p.rigid else "spring")
+        wheel = WheelMode.LAG if p.tau > 0 else WheelMode.FOLLOW
+        self.nominal = (wheel, ServoMode.RIGID if p.rigid else ServoMode.SPRING)
         self._p = p
-        self._phi: dict[tuple[float, str, str], np.ndarray] = {}
-        self._gen: dict[tuple[float, str, str], np.ndarray] = {}
+        self._phi: dict[tuple[float, WheelMode, ServoMode], np.ndarray] = {}
+        self._gen: dict[tuple[float, WheelMode, ServoMode], np.ndarray] = {}
         A = self.phi(p.slip, *self.nominal)
         G = self.gen(p.slip, *self.nominal)
         Ar, Bf = A[:REDUCED, :REDUCED], A[:REDUCED, F]
@@ -246,12 +277,7 @@ class _Discretisation:
         wheel_acc = out(G[W])
         base_acc = (1.0 - p.slip) * wheel_acc + S[:, N1]
         body_acc = out(G[OV])
-        cop_rel = (
-            p.mc * p.g * S[:, O]
-            - (p.mb * p.l + p.mc * p.h) * base_acc
-            - p.mc * p.h * body_acc
-            + p.h * push_now
-        ) / (p.M * p.g)
+        cop_rel = cop_offset(p, S[:, O], base_acc, body_acc, push_now)
         servo = p.k * (S[:, R] - S[:, O]) + p.d * (S[:, Q0] - S[:, OV])
         # The tilt's forcing at the end of each internal step (push F_i still held).
         E = starts[1:]
@@ -280,7 +306,7 @@ class _Discretisation:
         self.period = np.vstack(list(blocks.values()))
         self.period.flags.writeable = False
         self.starts = starts
-        Y = self.phi(0.0, wheel, "rigid")  # the yaw column: no slip, no push, no offset
+        Y = self.phi(0.0, wheel, ServoMode.RIGID)  # the yaw column: no slip, no push, no offset
         yaw_starts = [np.eye(STATE_SIZE)]
         for _ in range(n):
             yaw_starts.append(Y @ yaw_starts[-1])
@@ -288,13 +314,13 @@ class _Discretisation:
         self.yaw_final = yaw_starts[n]
         self.yaw_at_starts = self.yaw_maps[:n, B]  # (n, 16)
 
-    def phi(self, slip: float, wheel: str, servo: str) -> np.ndarray:
+    def phi(self, slip: float, wheel: WheelMode, servo: ServoMode) -> np.ndarray:
         key = (slip, wheel, servo)
         if key not in self._phi:
             self._phi[key] = expm(self.gen(*key) * self.h)
         return self._phi[key]
 
-    def gen(self, slip: float, wheel: str, servo: str) -> np.ndarray:
+    def gen(self, slip: float, wheel: WheelMode, servo: ServoMode) -> np.ndarray:
         key = (slip, wheel, servo)
         if key not in self._gen:
             self._gen[key] = generator(self._p, slip, wheel, servo)
@@ -342,7 +368,7 @@ class DynamicSimulator(Simulator):
         self.fallen = False
         self.max_tilt = 0.0
         self._wheel_mode = self._discretisation(1, p.dt).nominal[0]
-        self._servo_modes = ["rigid" if p.rigid else "spring"] * 2
+        self._servo_modes = [ServoMode.RIGID if p.rigid else ServoMode.SPRING] * 2
         self._encoder = self._draw(p.encoder_noise)
         self._acc_cache = None
 
@@ -410,13 +436,7 @@ class DynamicSimulator(Simulator):
         body[0] = z[B] + z[O]
         body[1] = base[1] + z[OV]
         body[2] = base_acc + body_acc
-        rel = (
-            p.mc * p.g * z[O]
-            - (p.mb * p.l + p.mc * p.h) * base_acc
-            - p.mc * p.h * body_acc
-            + p.h * force
-        ) * (1.0 / (p.M * p.g))
-        cop = z[B] + rel
+        cop = z[B] + cop_offset(p, z[O], base_acc, body_acc, force)
         if self.tilt_edge >= 0:
             normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
             base += self._tilt_offsets(-p.r, p.l, normal)
@@ -464,7 +484,7 @@ class DynamicSimulator(Simulator):
         there), ``n`` when none does; the state is then advanced to that step's start.
         """
         p, n, rows = self.p, disc.n, disc.rows
-        if disc.nominal[0] == "follow":
+        if disc.nominal[0] == WheelMode.FOLLOW:
             if p.a_max > 0.0 and (np.any(self.z[W] != p.wheel_gain * self.z[U0])):
                 return 0
             self.z[W] = p.wheel_gain * self.z[U0]
@@ -481,7 +501,7 @@ class DynamicSimulator(Simulator):
             if over[:first].any():
                 first = int(np.argmax(over))
         yaw = disc.yaw_at_starts @ self.zy
-        angles = yaw[:, None] + _EDGE_ANGLES
+        angles = yaw[:, None] + EDGE_ANGLES
         cos, sin = np.cos(angles), np.sin(angles)
         cop_rel = Y[rows["cop_rel"]]
         margins = cos * cop_rel[:, :1] + sin * cop_rel[:, 1:] - p.r  # (n, 3)
@@ -547,10 +567,10 @@ class DynamicSimulator(Simulator):
         p, z, h = self.p, self.z, disc.h
         z[F] = push
         wheel = disc.nominal[0]
-        if wheel == "lag":
+        if wheel == WheelMode.LAG:
             acc = (p.wheel_gain * z[U0] - z[W]) / p.tau
             if p.a_max > 0.0 and float(acc @ acc) > p.a_max * p.a_max:
-                wheel, z[WH] = "hold", acc * (p.a_max / math.sqrt(float(acc @ acc)))
+                wheel, z[WH] = WheelMode.HOLD, acc * (p.a_max / math.sqrt(float(acc @ acc)))
         else:  # tau = 0: the wheels follow the command, within the limit if any
             gain = p.wheel_gain
             target = gain * (z[U0] + z[U1] * h + z[U2] * h * h / 2.0)
@@ -560,16 +580,16 @@ class DynamicSimulator(Simulator):
             elif not (on and gain * gain * float(z[U1] @ z[U1]) <= p.a_max * p.a_max):
                 acc = (target - z[W]) / h
                 size = math.sqrt(float(acc @ acc))
-                wheel = "hold"
+                wheel = WheelMode.HOLD
                 z[WH] = acc * min(1.0, p.a_max / size) if size > 0 else 0.0
         self._wheel_mode = wheel
         modes = []
         for axis in range(2):
-            servo = "rigid" if p.rigid else "spring"
-            if servo == "spring" and p.f_max > 0.0:
+            servo = ServoMode.RIGID if p.rigid else ServoMode.SPRING
+            if servo == ServoMode.SPRING and p.f_max > 0.0:
                 force = p.k * (z[R, axis] - z[O, axis]) + p.d * (z[Q0, axis] - z[OV, axis])
                 if abs(force) > p.f_max:
-                    servo = "force"
+                    servo = ServoMode.FORCE
                     z[F, axis] = push[axis] + math.copysign(p.f_max, force)
             modes.append(servo)
         self._servo_modes = modes
@@ -590,7 +610,7 @@ class DynamicSimulator(Simulator):
         z = self.z.copy()
         z[F] = self.push_force(self.time)
         for axis in range(2):
-            if self._servo_modes[axis] == "force":
+            if self._servo_modes[axis] == ServoMode.FORCE:
                 force = p.k * (z[R, axis] - z[O, axis]) + p.d * (z[Q0, axis] - z[OV, axis])
                 z[F, axis] += math.copysign(p.f_max, force)
         wheel_acc, base_acc, body_acc = self._derivatives(disc, z)
@@ -635,7 +655,7 @@ class DynamicSimulator(Simulator):
             else:
                 for axis in range(2):
                     z[:, axis] = disc.phi(p.slip, self._wheel_mode, modes[axis]) @ z[:, axis]
-            self.zy = disc.phi(0.0, disc.nominal[0], "rigid") @ self.zy
+            self.zy = disc.phi(0.0, disc.nominal[0], ServoMode.RIGID) @ self.zy
             if self.tilt_edge >= 0:
                 normal = normals[self.tilt_edge]
                 end = self._forcing(disc, pushes[i])
@@ -649,12 +669,7 @@ class DynamicSimulator(Simulator):
         the base and push (all at this instant, in this internal step's modes)."""
         p, z = self.p, self.z
         _, base_acc, body_acc = self._derivatives(disc, z)
-        rel = (
-            p.mc * p.g * z[O]
-            - (p.mb * p.l + p.mc * p.h) * base_acc
-            - p.mc * p.h * body_acc
-            + p.h * push
-        ) / (p.M * p.g)
+        rel = cop_offset(p, z[O], base_acc, body_acc, push)
         return np.array([z[O], base_acc, body_acc, rel, push])
 
     def _tilt_rhs(self, psi: float, u_c: float, a_n: float, oacc_n: float, f_n: float) -> float:
@@ -713,7 +728,7 @@ class DynamicSimulator(Simulator):
         z[N0] = z[N1] = 0.0
         z[R] = z[O]
         self.zy[W] = 0.0
-        self._wheel_mode = "hold"
+        self._wheel_mode = WheelMode.HOLD
         if not rotate or self.tilt_edge < 0 or self.tilt >= LYING_TILT:
             return
         normal = triangle_edge_normals(float(self.zy[B]))[self.tilt_edge]
