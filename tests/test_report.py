@@ -22,6 +22,7 @@ import pytest
 
 import pepper_mpc as pm
 from pepper_mpc import cli, report
+from pepper_mpc.report import feedback
 
 QUICK = report.QUICK_DURATIONS
 R_TILDE_ROWS = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
@@ -100,6 +101,7 @@ def test_quick_report_writes_every_file_it_promises(quick) -> None:
         "alpha3_tradeoff.png",
         "high_speed.png",
         "push.png",
+        "feedback.png",
     }
     for name in names:
         data = (out / name).read_bytes()
@@ -358,3 +360,28 @@ def test_report_refuses_an_out_path_that_is_a_file(tmp_path, capsys) -> None:
     target.write_text("x", encoding="utf-8")
     assert cli.main(["report", "--out", str(target), "--quick", "--no-progress"]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+@needs_dynamic
+def test_feedback_verdicts_match_the_runs(quick) -> None:
+    runs = quick[1]["runs"]
+    lags = feedback.LAGS_QUICK
+    for v in feedback.VARIANTS[1:]:
+        rms = {
+            name: [runs[f"feedback_{name}_lag{lag * 1000:03.0f}ms"]["metrics"] for lag in lags]
+            for name in ("open", v.key)
+        }
+        pairs = zip(rms[v.key], rms["open"], strict=True)
+        wins = all(c["tracking_rms"] < o["tracking_rms"] for c, o in pairs)
+        assert verdict(quick[1], f"feedback.{v.key}_beats_open") is wins
+    first = feedback.VARIANTS[1].key
+    balanced = all(
+        not runs[f"feedback_{first}_lag{lag * 1000:03.0f}ms"]["metrics"]["fell"]
+        and runs[f"feedback_{first}_lag{lag * 1000:03.0f}ms"]["metrics"]["min_support_margin"]
+        >= runs[f"feedback_open_lag{lag * 1000:03.0f}ms"]["metrics"]["min_support_margin"] - 5e-3
+        for lag in lags
+    )
+    assert verdict(quick[1], "feedback.balance") is balanced
+    # The grid is the plant's wheel lag on the dynamic plant, open loop as the preset says.
+    spec = quick[1]["runs"][f"feedback_open_lag{lags[-1] * 1000:03.0f}ms"]
+    assert spec["plant"] == "dynamic" and f"sim.wheel_lag={lags[-1]:g}" in spec["overrides"]

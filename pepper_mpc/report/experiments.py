@@ -20,7 +20,7 @@ that the whole report takes seconds; the claims are the same.
 
 from __future__ import annotations
 
-from . import claims, figures
+from . import claims, crosscheck, feedback, figures
 from .claims import DIAGNOSTIC_ZETA, LARGE_ALPHA3
 from .spec import Experiment, RunSpec, Setting
 
@@ -290,4 +290,6 @@ def experiments(quick: bool = False) -> list[Experiment]:
             claims.claims_alpha3,
             figures.figure_alpha3,
         ),
+        feedback.experiment(quick),
+        *crosscheck.experiments(quick),
     ]

@@ -62,7 +62,7 @@ COLORS = {
 }
 
 
-def _matplotlib():
+def figure_class():
     """matplotlib's Figure class, with the Agg backend (no display)."""
     import matplotlib
 
@@ -72,7 +72,7 @@ def _matplotlib():
     return Figure
 
 
-def _save(fig: Any, path: FilePath) -> None:
+def save_png(fig: Any, path: FilePath) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     atomic_write_bytes(path, buf.getvalue())
@@ -356,7 +356,7 @@ def figure_run(
     compare_label: str = "",
 ) -> None:
     """Top view and the three time plots of one run (Figs. 5-9)."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     fig = Figure(figsize=(15, 8.2), layout="constrained")
     gs = fig.add_gridspec(3, 2, width_ratios=[1.05, 1.0])
     top = fig.add_subplot(gs[:, 0])
@@ -372,10 +372,10 @@ def figure_run(
     )
     _draw_time_plots([a1, a2, a3], log, compare, compare_label, _marks(log))
     fig.suptitle(f"{exp.label}. {exp.title} ({log.config.sim.kind} plant)", fontsize=12)
-    _save(fig, path)
+    save_png(fig, path)
 
 
-def _unavailable(ax: Any, text: str) -> None:
+def unavailable(ax: Any, text: str) -> None:
     ax.text(
         0.5,
         0.5,
@@ -393,16 +393,16 @@ def _unavailable(ax: Any, text: str) -> None:
 
 def figure_missing(exp: Experiment, reason: str, path: FilePath) -> None:
     """A placeholder saying plainly that the experiment's runs could not be made."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     fig = Figure(figsize=(10, 3), layout="constrained")
-    _unavailable(fig.add_subplot(1, 1, 1), reason)
+    unavailable(fig.add_subplot(1, 1, 1), reason)
     fig.suptitle(f"{exp.label}. {exp.title}: NOT RUN", fontsize=12)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def figure_zeta(exp: Experiment, r: Results, path: FilePath) -> None:
     """Base motion along the reference at the start, and the two measures, against zeta_f."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     import matplotlib as mpl
 
     runs = sorted(sweep_logs(r, exp), key=lambda item: zeta_of(item[0]))
@@ -474,13 +474,13 @@ def figure_zeta(exp: Experiment, r: Results, path: FilePath) -> None:
         "sharp_turn, kinematic plant)",
         fontsize=12,
     )
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
     """The trade-off curve (tracking RMS against CoP margin) and both against alpha_3, for
     the presets' zeta_f = 0.5 and the diagnostic zeta_f = 1."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     fig = Figure(figsize=(16, 5.2), layout="constrained")
     a1, a2, a3 = fig.subplots(1, 3)
     series = (
@@ -541,13 +541,13 @@ def figure_alpha3(exp: Experiment, r: Results, path: FilePath) -> None:
         "Sec. IV, Fig. 6 text)",
         fontsize=12,
     )
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
     """Top views of the high-speed runs (one per plant) and their CoP margins to D and
     octagon ratios over time."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     fig = Figure(figsize=(16, 9.5), layout="constrained")
     gs = fig.add_gridspec(2, 3, height_ratios=[1.1, 1.0])
     labels = {s.key: s.label for s in exp.runs}
@@ -558,7 +558,7 @@ def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
         k2, k1 = f"high_speed_2mass_{plant}", f"high_speed_1mass_{plant}"
         l2, l1 = r.get(k2), r.get(k1)
         if l2 is None or l1 is None:
-            _unavailable(ax, r.missing.get(k2) or r.missing.get(k1) or "not run")
+            unavailable(ax, r.missing.get(k2) or r.missing.get(k1) or "not run")
             ax.set_title(f"{plant} plant", fontsize=9)
             continue
         _draw_top_view(ax, l2, l1, "1-mass", instants=False)
@@ -621,20 +621,20 @@ def figure_high_speed(exp: Experiment, r: Results, path: FilePath) -> None:
         "plants (Sec. IV text)",
         fontsize=12,
     )
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
     """Top view, tracking error, base deviation caused by the pushes and CoP margin, closed
     against open loop, with the pushes marked."""
-    Figure = _matplotlib()
+    Figure = figure_class()
     keys = ["push_closed", "push_open", "push_closed_unpushed", "push_open_unpushed"]
     fig = Figure(figsize=(15, 8.5), layout="constrained")
     (a0, a1), (a2, a3) = fig.subplots(2, 2)
     gone = r.gone(keys)
     if gone:
         for ax in (a0, a1, a2, a3):
-            _unavailable(ax, gone)
+            unavailable(ax, gone)
     else:
         lc, lo, uc, uo = (r.logs[k] for k in keys)
         for lg, unp, color, name in (
@@ -701,7 +701,7 @@ def figure_push(exp: Experiment, r: Results, path: FilePath) -> None:
         "grey bands: pushes on the upper body)",
         fontsize=12,
     )
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def plot_run(exp: Experiment, r: Results, path: FilePath) -> None:
