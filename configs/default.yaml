@@ -46,3 +46,23 @@ sim:
                                  # odometry does not see it
   slip_noise: 0.005              # m/s: choice, std of the ground velocity noise (per period)
   encoder_noise: 0.0005          # m: choice, std on the measured c - b (joint encoders)
+mujoco:                  # the MuJoCo plant (sim.kind: mujoco, extra [mujoco]); README table
+  dt: 0.002              # s: MuJoCo's default step; explicit servos stable (K h / M ~ 0.1)
+  hip_height: 0.33       # m: choice, about Pepper's lowest leg joint; L = h - 0.33 = 0.4 m,
+                         # so a 0.1 m lean is 14 deg and drops the body's CoM by 13 mm
+  base_radius: 0.21      # m: Pepper's 42 cm base (paper, Sec. I); inertia only
+  body_radius: 0.15      # m: choice, upper body inertia as a solid cylinder
+  body_length: 0.6       # m: choice, same (about the torso and head)
+  wheel_radius: 0.07     # m: choice, a 14 cm omniwheel; where the contact sits when tilted
+  wheel_gain: 1500.0     # N s/m: choice, 3 wheels x 1.5 / 30 kg: a 13 ms velocity loop
+  wheel_lag: 0.01        # s: choice, with the loop's 13 ms ~ the dynamic plant's 0.02 s
+  wheel_force_limit: 100.0       # N: choice, motor limit per wheel (30 kg x 1.7 m/s^2 = 51 N)
+  friction: 0.8                  # choice: rubber on an indoor floor
+  hip_stiffness: 2000.0          # N m/rad: choice, ~4.4 Hz on the body's 2.6 kg m^2 about
+                                 # the pivot (dynamic plant: 4.8 Hz)
+  hip_damping: 100.0             # N m s/rad: damping ratio ~0.7
+  hip_torque_limit: 120.0        # N m: 300 N (dynamic plant's force limit) x L = 0.4 m
+  gravity_compensation: true     # the hip servo holds the body's weight (a servo with
+                                 # integral action would); false: it sags m_c g o / kp
+  contact_timeconst: 0.005       # s: stiff wheel contacts (13 um sink at rest), >= 2 dt
+  encoder_noise: 0.001           # rad: choice, 0.4 mm at L = 0.4 m (dynamic plant 0.5 mm)

@@ -1,8 +1,8 @@
 """Typed, validated configuration: frozen dataclasses, YAML load and save.
 
-A configuration has five sections (``robot``, ``weights``, ``controller``, ``limits``, ``sim``)
-and an optional ``path`` (waypoints drawn in the dashboard, saved with a preset). Every key is
-optional: an omitted key takes the value of the shipped ``default`` preset
+A configuration has six sections (``robot``, ``weights``, ``controller``, ``limits``, ``sim``,
+``mujoco``) and an optional ``path`` (waypoints drawn in the dashboard, saved with a preset).
+Every key is optional: an omitted key takes the value of the shipped ``default`` preset
 (``configs/default.yaml``, which equals ``Config()``; a test keeps them equal).
 
 Rules, applied to files and to ``--set KEY=VALUE`` alike:
@@ -132,7 +132,7 @@ class SimConfig:
     (see ``pepper_mpc/sim/dynamic.py`` and the README for the physics and the defaults).
     """
 
-    kind: Literal["kinematic", "dynamic"] = "kinematic"
+    kind: Literal["kinematic", "dynamic", "mujoco"] = "kinematic"
     seed: int = _f(0, lo=0, hi=2**32 - 1, doc="seed of every random draw of the plant")
     dt: float = _f(0.005, lo=1e-4, hi=0.05, unit="s", doc="internal step of the dynamic plant")
     wheel_lag: float = _f(
@@ -169,6 +169,53 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class MujocoConfig:
+    """The MuJoCo plant (``sim.kind: mujoco``, optional extra ``[mujoco]``): its geometry,
+    wheel and hip servos, contacts and sensors (``pepper_mpc/sim/mujoco.py``; README table)."""
+
+    dt: float = _f(0.002, lo=1e-4, hi=0.01, unit="s", doc="MuJoCo time step")
+    hip_height: float = _f(
+        0.33, lo=0.0, lo_open=True, hi=10.0, unit="m", doc="height of the two-axis hip pivot"
+    )
+    base_radius: float = _f(
+        0.21, lo=0.01, hi=5.0, unit="m", doc="radius of the base's solid cylinder (inertia)"
+    )
+    body_radius: float = _f(
+        0.15, lo=0.01, hi=5.0, unit="m", doc="radius of the upper body's cylinder (inertia)"
+    )
+    body_length: float = _f(
+        0.6, lo=0.01, hi=10.0, unit="m", doc="length of the upper body's cylinder (inertia)"
+    )
+    wheel_radius: float = _f(0.07, lo=0.005, hi=1.0, unit="m", doc="radius of the wheel spheres")
+    wheel_gain: float = _f(
+        1500.0, lo=0.0, lo_open=True, hi=1e6, unit="N s/m", doc="wheel velocity servo gain"
+    )
+    wheel_lag: float = _f(
+        0.01, lo=0.0, hi=1.0, unit="s", doc="first-order lag of the wheel speed command (0: none)"
+    )
+    wheel_force_limit: float = _f(
+        100.0, lo=0.0, lo_open=True, hi=1e5, unit="N", doc="largest drive force of one wheel"
+    )
+    friction: float = _f(
+        0.8, lo=0.0, hi=5.0, doc="wheel-floor friction: drive force <= friction x normal force"
+    )
+    hip_stiffness: float = _f(
+        2000.0, lo=0.0, lo_open=True, hi=1e7, unit="N m/rad", doc="hip position servo gain"
+    )
+    hip_damping: float = _f(100.0, lo=0.0, hi=1e6, unit="N m s/rad", doc="hip servo damping")
+    hip_torque_limit: float = _f(
+        120.0, lo=0.0, lo_open=True, hi=1e5, unit="N m", doc="largest hip torque per axis"
+    )
+    gravity_compensation: bool = True
+    contact_timeconst: float = _f(
+        0.005, lo=1e-4, hi=0.1, unit="s", doc="time constant of the wheel contacts (solref)"
+    )
+    encoder_noise: float = _f(
+        0.001, lo=0.0, hi=0.1, unit="rad", doc="std of the noise on the hip encoders"
+    )
+
+
+@dataclass(frozen=True)
 class PathConfig:
     """A reference path saved with a preset: waypoints (m), speed (m/s), closed loop or not."""
 
@@ -186,6 +233,7 @@ class Config:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
     path: PathConfig | None = None
 
 
@@ -195,6 +243,7 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerConfig,
     "limits": LimitsConfig,
     "sim": SimConfig,
+    "mujoco": MujocoConfig,
 }
 
 
