@@ -56,7 +56,7 @@ from pepper_mpc.model import Command, RobotState
 from pepper_mpc.reference import Path, ReferenceWindow
 from pepper_mpc.runner import COLUMNS, csv_text, row_values
 from pepper_mpc.scenarios import SCENARIOS, Scenario
-from pepper_mpc.sim import PlantState, Push, Simulator, make_simulator
+from pepper_mpc.sim import SIMULATORS, PlantState, Push, Simulator, make_simulator
 from pepper_mpc.solvers import available_backends
 
 from .robot_mesh import RobotPose, quat_about, robot_pose
@@ -632,6 +632,13 @@ class Session:
                 f"QP solver {config.controller.solver!r} is not installed "
                 f"(available: {', '.join(available_backends())})",
                 "controller.solver",
+                "dashboard",
+            )
+        if config.sim.kind not in SIMULATORS:
+            raise ConfigError(
+                f"simulator {config.sim.kind!r} is not installed "
+                f"(available: {', '.join(SIMULATORS)}; mujoco needs the [mujoco] extra)",
+                "sim.kind",
                 "dashboard",
             )
 

@@ -415,7 +415,7 @@ class Panel:
             self.weights = _Bound(self, gui, WEIGHTS, ghost=False)
         with gui.add_folder("Controller"):
             self.controller = _Bound(self, gui, CONTROLLER, ghost=False)
-        with gui.add_folder("Push (dynamic simulator)") as f:
+        with gui.add_folder("Push (dynamic or MuJoCo plant)") as f:
             self.push_folder = f
             self.push_dir = gui.add_slider("push direction (deg)", -180, 180, 15, 90)
             self.push_force = gui.add_slider("push strength (N)", 0, 600, 10, 100)
@@ -782,7 +782,7 @@ class Panel:
                     self.speed.value = float(min(config.path.speed, 1.4))
                 finally:
                     _SYNC.active = False
-            self.push_folder.visible = config.sim.kind == "dynamic"
+            self.push_folder.visible = config.sim.kind in ("dynamic", "mujoco")
         ghost, _ = self.session.desired_ghost()
         if ghost is not self._ghost_seen:
             self._ghost_seen = ghost

@@ -30,13 +30,14 @@ import numpy as np
 from .config import Config, resolve_preset, with_overrides
 from .geometry import triangle_edge_normals
 from .model import Command, RobotState
-from .reference import Push, Scenario
 from .runner import Run
+from .scenarios import Scenario
+from .sim import Push
 
 #: The sideways push of the tipping threshold: along +y (the robot's left), on its CoM.
 PUSH_DIRECTION = np.array([0.0, 1.0])
 #: Durations of the push grid (s).
-PUSH_DURATIONS = (0.05, 0.1, 0.2, 0.5, 1.0)
+PUSH_DURATIONS = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 #: Largest force searched (N) and the bisection's resolution (N).
 PUSH_MAX_FORCE = 400.0
 PUSH_RESOLUTION = 0.5

@@ -158,7 +158,7 @@ def test_runs_are_deterministic_for_a_seed():
 
 def test_push_is_a_real_force_on_the_upper_body():
     sim = make()
-    sim.add_push(pm.reference.Push(0.0, 0.3, (0.0, 40.0)))
+    sim.add_push(pm.Push(0.0, 0.3, (0.0, 40.0)))
     sim.step(hold())
     truth = sim.truth()
     np.testing.assert_allclose(truth.push_force, (0.0, 40.0))
@@ -171,3 +171,32 @@ def test_mjcf_is_built_from_the_configuration_and_checked():
     assert 'mass="20"' in text and "<mesh" not in text
     with pytest.raises(ConfigError, match="mujoco.hip_height"):
         MujocoSimulator(pm.with_overrides(pm.Config(), ["mujoco.hip_height=0.8"]))
+
+
+def test_registry_and_dashboard_offer_the_mujoco_plant():
+    import dataclasses
+
+    from app.backend import Session
+    from pepper_mpc.config import default_config
+    from pepper_mpc.sim import SIMULATORS, make_simulator
+
+    assert "mujoco" in SIMULATORS
+    sim = make_simulator(pm.with_overrides(pm.Config(), ["sim.kind=mujoco"]))
+    assert isinstance(sim, MujocoSimulator)
+    path = pm.config.PathConfig(waypoints=((0.0, 0.0), (3.0, 0.0)), speed=0.3)
+    session = Session(dataclasses.replace(default_config(), path=path), playing=False)
+    session.update_config({"sim": {"kind": "mujoco"}})
+    for _ in range(5):
+        session.step_once()
+    assert isinstance(session.main.simulator, MujocoSimulator)
+    session.push(90.0, 400.0, 0.5)  # far beyond the ~36 N that lifts a wheel
+    tilts, fallen = [], False
+    for _ in range(20):
+        session.step_once()
+        view = session.snapshot().main
+        tilts.append(view.pose.tilt)
+        fallen = fallen or view.fallen
+    assert fallen and max(tilts) > 0.3 and session.snapshot().main.pose.tilt_edge >= 0
+    session.reset()
+    session.apply_pending()
+    assert not session.snapshot().main.fallen and session.snapshot().main.pose.tilt == 0.0

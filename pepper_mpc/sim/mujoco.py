@@ -308,6 +308,11 @@ class MujocoSimulator(Simulator):
         wheel_geoms = [m.geom(f"wheel{i}").id for i in range(3)]
         self._geom_wheel = np.full(m.ngeom, -1)
         self._geom_wheel[wheel_geoms] = np.arange(3)
+        if not (np.array_equal(self._drives, [0, 1, 2]) and np.array_equal(self._hips, [3, 4])):
+            raise AssertionError("actuator order of mjcf() changed")  # controls are (n, 5)
+        self._lagged = mj.wheel_lag > 0
+        self._drive_act = m.actuator_actadr[self._drives] if self._lagged else None
+        self._hold_controls = np.zeros(5)
         # Odometry: base-frame (v_x, v_y, omega) from the three wheel speeds.
         A = np.column_stack([self._rolling, np.full(3, 2.0 * self._r)])
         self._odometry_map = np.linalg.inv(A)
@@ -345,7 +350,7 @@ class MujocoSimulator(Simulator):
         self._odo_rate = float(state.yaw_rate)
         self._odo_acc = np.array(state.base[2], dtype=float)
         self._yaw = yaw
-        self._hold = d.qpos[self._hip_qpos].copy()
+        self._hold_controls = np.zeros(5)
         self._offset_acc = np.zeros(2)
         self.lifted_in_step = np.zeros(3, dtype=bool)
         self.slipped_in_step = np.zeros(3, dtype=bool)
@@ -353,12 +358,13 @@ class MujocoSimulator(Simulator):
         self._contact: ContactState | None = None
 
     def step(self, command: Command) -> None:
-        """Advance by ``command.duration`` in equal MuJoCo steps of at most ``mujoco.dt``.
+        """Advance by ``command.duration`` in ``n`` equal MuJoCo steps of at most ``mujoco.dt``.
 
-        Each MuJoCo step: kinematics and velocities (``mj_step1``); the wheel speeds feed the
-        odometry; the wheels' force ranges are set from the last normal forces, the controls
-        from the command's profile at the step's middle; forces and integration
-        (``mj_step2``); the new normal forces are read from the touch sensors.
+        The controls of every MuJoCo step are computed for the whole period at once from the
+        command's profile at each step's middle (:meth:`_controls`). Each MuJoCo step then
+        sets the wheels' force ranges from the normal forces of the step before, its
+        controls and the push, and calls ``mj_step``; the wheel speeds, filter states and
+        normal forces it used are recorded, and the odometry integrates them at the end.
         """
         start = time.perf_counter()
         m, d, mj = self.model, self.data, self._mj
@@ -368,58 +374,107 @@ class MujocoSimulator(Simulator):
         m.opt.timestep = h
         ranges = m.actuator_forcerange
         drives = self._drives
-        sb, sc = command.base_start, command.body_start
-        # Body-minus-base profile of the command (the offset's velocity, world axes).
-        dv, da, dj = sc[1] - sb[1], sc[2] - sb[2], command.body_jerk - command.base_jerk
-        pushes = [
-            p for p in self.pushes if p.start < self.time + T and p.start + p.duration > self.time
-        ]
-        previous_hip_rates = d.qvel[self._hip_dof].copy()
-        lifted = np.zeros(3, dtype=bool)
-        slipped = np.zeros(3, dtype=bool)
+        controls = self._controls(command, (np.arange(n) + 0.5) * h)
+        push_rows = self._push_rows(n, h)
+        speeds, filters, normals = np.empty((n, 3)), np.empty((n, 3)), np.empty((n + 1, 3))
+        normals[0] = self._normal
+        grip_factor, f_max = mj.friction, mj.wheel_force_limit
+        hip_rates_before_last = d.qvel[self._hip_dof].copy()
         for i in range(n):
-            t0 = i * h
-            if pushes:
-                d.xfrc_applied[self._body, :2] = self.push_force(self.time + t0 + 1e-9)
-            mujoco.mj_step1(m, d)
-            self._odometry(h)
-            limit = np.minimum(mj.wheel_force_limit, mj.friction * self._normal)
+            limit = np.minimum(f_max, grip_factor * normals[i])
             ranges[drives, 0] = -limit
             ranges[drives, 1] = limit
+            d.ctrl[:] = self._hold_controls if self.fallen else controls[i]
+            if push_rows is not None:
+                d.xfrc_applied[self._body, :2] = push_rows[i]
+            filters[i] = d.act[self._drive_act] if self._lagged else d.ctrl[drives]
             if i == n - 1:
-                previous_hip_rates = d.qvel[self._hip_dof].copy()
-            if self.fallen:
-                d.ctrl[drives] = 0.0
-                self._hip_control(self._hold, np.zeros(2))
-            else:
-                tau = t0 + h / 2.0
-                turn = rotation(self._odo_yaw).T
-                velocity = turn @ command.base_velocity(tau)
-                rate = command.yaw_rate_at(tau)
-                d.ctrl[drives] = self._rolling @ velocity + (2.0 * self._r) * rate
-                offset = self._offset_ref + dv * tau + da * (tau * tau / 2.0) + dj * (tau**3 / 6.0)
-                offset_rate = dv + da * tau + dj * (tau * tau / 2.0)
-                angles = self._angles(turn @ offset)
-                self._hip_control(angles, self._angle_rates(angles, turn @ offset_rate))
-            mujoco.mj_step2(m, d)
-            self._normal = d.sensordata[self._touch].copy()
-            lifted |= self._normal <= 0.0
-            slipped |= self._slipping
-            if not self.fallen and (d.ncon > 3 or self._normal.min() <= 0.0):
+                hip_rates_before_last = d.qvel[self._hip_dof].copy()
+            mujoco.mj_step(m, d)
+            speeds[i] = d.actuator_velocity[drives]
+            normals[i + 1] = d.sensordata[self._touch]
+            if not self.fallen and (d.ncon > 3 or normals[i + 1].min() <= 0.0):
+                self._normal = normals[i + 1]
                 if self._floor_touched() or self._tipped_over():
-                    self.fallen = True
-                    self._hold = d.qpos[self._hip_qpos].copy()
+                    self._fall()
+        self._normal = normals[n].copy()
+        self._odometry(h, speeds, filters, normals[:n])
         if not self.fallen:
+            sb, sc = command.base_start, command.body_start
+            dv, da, dj = sc[1] - sb[1], sc[2] - sb[2], command.body_jerk - command.base_jerk
             self._offset_ref = self._offset_ref + dv * T + da * (T * T / 2.0) + dj * (T**3 / 6.0)
-        hip_acc = (d.qvel[self._hip_dof] - previous_hip_rates) / h
+        hip_acc = (d.qvel[self._hip_dof] - hip_rates_before_last) / h
         self._offset_acc = self._lean(d.qpos[self._hip_qpos])[1] @ hip_acc
         self.time += T
-        self.lifted_in_step, self.slipped_in_step = lifted, slipped
+        self.lifted_in_step = (normals[1:] <= 0.0).any(axis=0)
         d.xfrc_applied[self._body, :2] = self.push_force(self.time + 1e-9)
         self._encoder_noise = self._draw()
         self._truth = None
         self._contact = None
         self.step_seconds = time.perf_counter() - start
+
+    def _controls(self, command: Command, taus: np.ndarray) -> np.ndarray:
+        """Controls (n, 5) of the MuJoCo steps at times ``taus`` (n,) into the period.
+
+        Wheels: the commanded speed of each wheel, ``d_i . u_local + 2 r omega``, the base
+        velocity profile turned into the base's frame with the heading the robot expects
+        (odometry yaw at the period's start plus the commanded yaw change). Hips: the
+        angles of the reference offset, plus ``(kd theta'_ref + tau_g) / kp`` so that the
+        actuator's ``kp (ctrl - theta) - kd theta'`` is the servo's torque; ``tau_g`` is the
+        upper body's gravity torque at the reference pose on an upright base
+        (``-m_c g L (cos r sin p, sin r cos p)``).
+        """
+        mj, r, L = self._mj, self._r, self._L
+        sb, sc = command.base_start, command.body_start
+        t = taus[:, None]
+        yaw = self._odo_yaw + command.yaw_rate * taus + command.yaw_acceleration * taus**2 / 2.0
+        cos, sin = np.cos(yaw), np.sin(yaw)
+
+        def local(v: np.ndarray) -> np.ndarray:  # (n, 2) world -> base frame
+            return np.stack([cos * v[:, 0] + sin * v[:, 1], -sin * v[:, 0] + cos * v[:, 1]], 1)
+
+        base_velocity = sb[1] + sb[2] * t + command.base_jerk * (t * t / 2.0)
+        rate = command.yaw_rate + command.yaw_acceleration * taus
+        out = np.empty((len(taus), 5))
+        out[:, :3] = local(base_velocity) @ self._rolling.T + (2.0 * r) * rate[:, None]
+        dv, da, dj = sc[1] - sb[1], sc[2] - sb[2], command.body_jerk - command.base_jerk
+        offset = local(self._offset_ref + dv * t + da * (t * t / 2.0) + dj * (t**3 / 6.0))
+        offset_rate = local(dv + da * t + dj * (t * t / 2.0))
+        size = np.hypot(offset[:, 0], offset[:, 1])
+        scale = np.minimum(1.0, MAX_LEAN_FRACTION * L / np.maximum(size, 1e-300))
+        x, y = offset[:, 0] * scale, offset[:, 1] * scale
+        roll = -np.arcsin(y / L)
+        cr, sr = np.cos(roll), np.sin(roll)
+        pitch = np.arcsin(x / (L * cr))
+        cp, sp = np.cos(pitch), np.sin(pitch)
+        roll_rate = offset_rate[:, 1] / (-L * cr)
+        pitch_rate = (offset_rate[:, 0] + L * sr * sp * roll_rate) / (L * cr * cp)
+        extra_p, extra_r = mj.hip_damping * pitch_rate, mj.hip_damping * roll_rate
+        if mj.gravity_compensation:
+            extra_p = extra_p - self._body_weight * L * cr * sp
+            extra_r = extra_r - self._body_weight * L * sr * cp
+        out[:, 3] = pitch + extra_p / mj.hip_stiffness
+        out[:, 4] = roll + extra_r / mj.hip_stiffness
+        return out
+
+    def _push_rows(self, n: int, h: float) -> np.ndarray | None:
+        """Push force (n, 2) held over each MuJoCo step, from its start; None if none."""
+        end = self.time + n * h
+        if not any(p.start < end and p.start + p.duration > self.time for p in self.pushes):
+            d = self.data
+            d.xfrc_applied[self._body, :2] = 0.0
+            return None
+        return np.array([self.push_force(self.time + i * h + 1e-9) for i in range(n)])
+
+    def _fall(self) -> None:
+        """Fallen: the wheels brake (speed 0) and the hip holds its present angles."""
+        self.fallen = True
+        hold = self.data.qpos[self._hip_qpos].copy()
+        self._hold_controls = np.zeros(5)
+        tau_g = np.zeros(2)
+        if self._mj.gravity_compensation:
+            tau_g = self._gravity_torque()
+        self._hold_controls[3:] = hold + tau_g / self._mj.hip_stiffness
 
     def measure(self) -> RobotState:
         d = self.data
@@ -450,10 +505,8 @@ class MujocoSimulator(Simulator):
         """Let the robot sink into its contacts at rest, upright at the origin."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        for _ in range(int(round(SETTLE_TIME / m.opt.timestep))):
-            mujoco.mj_step1(m, d)
-            self._hip_control(np.zeros(2), np.zeros(2))
-            mujoco.mj_step2(m, d)
+        d.ctrl[:] = 0.0  # wheels at rest, hips upright (no gravity torque there)
+        mujoco.mj_step(m, d, int(round(SETTLE_TIME / m.opt.timestep)))
         qpos, qvel = d.qpos.copy(), d.qvel.copy()
         qpos[0:2] = 0.0
         qvel[:] = 0.0
@@ -484,24 +537,6 @@ class MujocoSimulator(Simulator):
         jac = np.array([[L * cr * cp, -L * sr * sp], [0.0, -L * cr]])
         return offset, jac
 
-    def _angle_rates(self, angles: np.ndarray, offset_rate_local: np.ndarray) -> np.ndarray:
-        """Hip angle rates (2,) giving the offset rate ``offset_rate_local`` (2,)."""
-        L = self._L
-        cp, sp = math.cos(angles[0]), math.sin(angles[0])
-        cr, sr = math.cos(angles[1]), math.sin(angles[1])
-        roll_rate = float(offset_rate_local[1]) / (-L * cr)
-        pitch_rate = (float(offset_rate_local[0]) + L * sr * sp * roll_rate) / (L * cr * cp)
-        return np.array([pitch_rate, roll_rate])
-
-    def _hip_control(self, angles: np.ndarray, rates: np.ndarray) -> None:
-        """Set the hip actuators' controls so that their torque is ``kp (angles - theta) +
-        kd (rates - theta') + tau_g`` (the actuators add ``-kp theta - kd theta'``)."""
-        mj, d = self._mj, self.data
-        extra = mj.hip_damping * rates
-        if mj.gravity_compensation:
-            extra = extra + self._gravity_torque()
-        d.ctrl[self._hips] = angles + extra / mj.hip_stiffness
-
     def _gravity_torque(self) -> np.ndarray:
         """Torque (2,) about each hip axis that holds the upper body against gravity: the
         moment of an upward force ``m_c g`` at its CoM, ``axis . (arm x m_c g z)``."""
@@ -510,22 +545,34 @@ class MujocoSimulator(Simulator):
         axes = d.xaxis[self._hip_joints]
         return self._body_weight * (axes[:, 0] * arm[1] - axes[:, 1] * arm[0])
 
-    def _odometry(self, h: float) -> None:
-        """One MuJoCo step of odometry from the wheel speeds at its start (after mj_step1)."""
-        d, mj = self.data, self._mj
-        contact = d.actuator_velocity[self._drives]
-        command = d.act[self._drives] if mj.wheel_lag > 0 else d.ctrl[self._drives]
-        wanted = mj.wheel_gain * np.abs(command - contact)
-        grip = mj.friction * self._normal
-        self._slipping = (wanted > grip) & (grip < mj.wheel_force_limit)
-        speeds = np.where(self._slipping, command, contact)
-        local = self._odometry_map @ speeds
-        velocity = rotation(self._odo_yaw) @ local[:2]
-        self._odo_acc = (velocity - self._odo_vel) / h
-        self._odo_vel = velocity
-        self._odo_rate = float(local[2])
-        self._odo_pos = self._odo_pos + h * velocity
-        self._odo_yaw += h * self._odo_rate
+    def _odometry(
+        self, h: float, speeds: np.ndarray, filters: np.ndarray, normals: np.ndarray
+    ) -> None:
+        """Odometry over the period's MuJoCo steps from the wheel speeds at each step's start.
+
+        Args:
+            speeds: (n, 3) contact-point speeds along the rolling directions.
+            filters: (n, 3) lagged wheel commands then. normals: (n, 3) the normal forces
+                that set each step's force limit.
+        """
+        mj = self._mj
+        grip = mj.friction * normals
+        slipping = (mj.wheel_gain * np.abs(filters - speeds) > grip) & (grip < mj.wheel_force_limit)
+        wheels = np.where(slipping, filters, speeds)
+        local = wheels @ self._odometry_map.T  # (n, 3): v_x, v_y, omega in the base frame
+        yaw = self._odo_yaw + h * np.concatenate([[0.0], np.cumsum(local[:-1, 2])])
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        velocity = np.stack(
+            [cos * local[:, 0] - sin * local[:, 1], sin * local[:, 0] + cos * local[:, 1]], 1
+        )
+        previous = velocity[-2] if len(velocity) > 1 else self._odo_vel
+        self._odo_acc = (velocity[-1] - previous) / h
+        self._odo_vel = velocity[-1]
+        self._odo_rate = float(local[-1, 2])
+        self._odo_pos = self._odo_pos + h * velocity.sum(axis=0)
+        self._odo_yaw = float(yaw[-1] + h * local[-1, 2])
+        self._slipping = slipping[-1]
+        self.slipped_in_step = slipping.any(axis=0)
 
     def _floor_touched(self) -> bool:
         """Whether a geom other than a wheel touches the floor."""
