@@ -39,7 +39,7 @@ from .model import Command, RobotState, integrate
 from .qp import MPCProblem
 from .reference import ReferenceWindow
 from .solvers import PiqpBackend, make_backend
-from .yaw import desired_headings, plan_yaw
+from .yaw import desired_headings, plan_yaw, plan_yaw_to
 
 #: Largest row violation (unit-length rows, so about metres) accepted from a solver.
 FEASIBILITY_TOLERANCE = 1e-6
@@ -87,6 +87,24 @@ class Plan:
     def horizon(self) -> dict[str, np.ndarray]:
         """Predicted positions (N, 2) of ``base``, ``body`` and ``cop`` (for drawing)."""
         return self.problem.horizon(self.x, self.theta)
+
+
+@dataclass(frozen=True)
+class ControllerMemory:
+    """What a controller carries from one period to the next (:meth:`Controller.memory`).
+
+    Attributes:
+        predicted: the open-loop prediction of the state at the coming period's start, or
+            None; prediction_inputs: or, in closed loop, what it is integrated from when
+            first read (see ``Controller._predicted``).
+        last_finite: the last finite state planned from (the ``hold`` fallback's state).
+        reference_yaw: the heading held in ``fixed`` yaw mode (None before the first step).
+    """
+
+    predicted: RobotState | None
+    prediction_inputs: tuple | None
+    last_finite: RobotState | None
+    reference_yaw: float | None
 
 
 def _is_finite(state: RobotState) -> bool:
@@ -191,12 +209,25 @@ class Controller:
         self._predicted_state = state
         self._prediction_inputs = None
 
+    def memory(self) -> ControllerMemory:
+        """The loop state now (a record of references: :meth:`step` replaces its parts,
+        never mutates them, so this stays valid after further steps)."""
+        return ControllerMemory(
+            self._predicted_state, self._prediction_inputs, self._last_finite, self._reference_yaw
+        )
+
+    def restore(self, memory: ControllerMemory) -> None:
+        """Take the loop state ``memory`` (of this or another controller of the same run):
+        re-plan a period from where it was first planned, or let a retuned controller go on."""
+        self._predicted_state = memory.predicted
+        self._prediction_inputs = memory.prediction_inputs
+        self._last_finite = memory.last_finite
+        self._reference_yaw = memory.reference_yaw
+
     def continue_from(self, previous: Controller) -> None:
         """Carry the loop state of ``previous`` over (a retuned controller, same run): the
         open-loop prediction and the heading held in ``fixed`` yaw mode."""
-        self._predicted = previous._predicted
-        self._last_finite = previous._last_finite
-        self._reference_yaw = previous._reference_yaw
+        self.restore(previous.memory())
 
     def _planning_state(self, measured: RobotState) -> tuple[RobotState, bool]:
         """The state to plan from, and whether it is usable (finite)."""
@@ -225,24 +256,12 @@ class Controller:
 
         start = time.perf_counter()
         # Yaw over the horizon (planned before the QP, so H's rows stay linear).
+        limits = (T, cfg.limits.yaw_rate, cfg.limits.yaw_acceleration)
         if cfg.controller.yaw == "follow_path":
             desired = desired_headings(reference.velocities, state.yaw)
-        elif state.yaw_rate == 0.0 and state.yaw == self._reference_yaw:
-            # Fixed yaw, heading held, no yaw rate (every period of the paper's runs): what
-            # plan_yaw returns then (its own fast path), without building ``desired``.
-            desired = None
-            yaw, yaw_acc = np.full(p.N, float(state.yaw)), np.zeros(p.N)
+            yaw, yaw_acc = plan_yaw(state.yaw, state.yaw_rate, desired, *limits)
         else:
-            desired = np.full(p.N, self._reference_yaw)
-        if desired is not None:
-            yaw, yaw_acc = plan_yaw(
-                state.yaw,
-                state.yaw_rate,
-                desired,
-                T,
-                cfg.limits.yaw_rate,
-                cfg.limits.yaw_acceleration,
-            )
+            yaw, yaw_acc = plan_yaw_to(state.yaw, state.yaw_rate, self._reference_yaw, p.N, *limits)
         vector_map = None
         if cfg.controller.yaw == "follow_path" and p.two_mass:
             # H turns with the base: its rows use the planned yaw at each sample.
@@ -290,6 +309,24 @@ class Controller:
                 T,
             )
         return Plan(status, solver_status, iterations, elapsed, command, state, x, theta, yaw, p)
+
+    def hold(self, measured: RobotState, reference: ReferenceWindow, why: str) -> Plan:
+        """The ``hold`` plan of a period whose :meth:`step` raised (a bug, or a backend made
+        to fail): zero jerk from ``measured`` (from rest at the origin if it is not
+        finite), status ``hold``, ``solver_status`` ``why``. The loop state is unchanged."""
+        T, p = self.config.controller.period, self.problem
+        state = measured if measured.is_finite() else RobotState.at_rest(np.zeros(2))
+        command = Command(
+            duration=T,
+            base_start=state.base,
+            body_start=state.body,
+            base_jerk=np.zeros(2),
+            body_jerk=np.zeros(2),
+            yaw_rate=state.yaw_rate,
+        )
+        theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
+        yaw = np.full(self.config.controller.horizon, state.yaw)
+        return Plan(PlanStatus.HOLD, why, 0, 0.0, command, state, np.zeros(p.size), theta, yaw, p)
 
     def _solve(
         self, theta: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, usable: bool

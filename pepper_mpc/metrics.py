@@ -20,6 +20,7 @@ import numpy as np
 
 from .controller import FAILURE_STATUSES
 from .geometry import EDGE_NORMALS, octagon_half_widths, support_margin
+from .loop import Period
 
 
 def point_octagon_ratio(x: float, y: float, half: tuple[float, float, float, float]) -> float:
@@ -81,7 +82,21 @@ class MetricsAccumulator:
         self._fell = False
         self._solve_us = array("d")  # 8 bytes a period: 100,000 periods is 0.8 MB
 
-    def add(
+    def add(self, period: Period) -> None:
+        """Count one period (its true state at the start, its plan)."""
+        truth, plan = period.truth, period.plan
+        self.add_values(
+            period.reference.position,
+            truth.base[0],
+            truth.yaw,
+            truth.body[0],
+            truth.cop,
+            plan.status,
+            plan.solve_time * 1e6,
+            truth.fallen,
+        )
+
+    def add_values(
         self,
         ref: np.ndarray,
         base: np.ndarray,

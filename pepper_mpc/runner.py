@@ -1,8 +1,10 @@
-"""Headless runs: controller + simulator + reference, one row per control period.
+"""The log of a run: one CSV row per control period (:class:`~pepper_mpc.loop.Period`).
 
 Row ``k`` (``t = kT``, ``k = 0..round(duration / T)``) records the *true* plant state at the
 start of the period, before that period's command acts, the reference at ``t``, and the
-status and wall time of the QP solved in that period. See :data:`CSV_COLUMNS`.
+status and wall time of the QP solved in that period. See :data:`CSV_COLUMNS`. The periods
+come from :class:`~pepper_mpc.loop.ClosedLoop` (time cursor); :func:`csv_row` turns one into
+a row, :class:`CsvWriter` streams rows, :class:`RunLog` keeps them as columns.
 
 Python API::
 
@@ -25,10 +27,10 @@ import numpy as np
 from .config import Config
 from .controller import Controller, Plan
 from .files import commit_temporary, discard_temporary, open_temporary
+from .loop import ClosedLoop, Cursor, Period
 from .metrics import Metrics, MetricsAccumulator
-from .model import RobotState
 from .scenarios import Scenario
-from .sim import PlantState, Simulator, make_simulator
+from .sim import PlantState, Simulator
 
 #: The CSV contract (other tools rely on it exactly); extra columns only after these.
 CSV_COLUMNS = (
@@ -87,7 +89,11 @@ class CsvWriter:
         self._csv.writerow(COLUMNS)
 
     def write(self, values: list) -> None:
+        """One row, values in :data:`COLUMNS` order."""
         self._csv.writerow([_format(v) for v in values])
+
+    def write_period(self, period: Period) -> None:
+        self.write(csv_row(period))
 
     def __enter__(self) -> CsvWriter:
         return self
@@ -121,11 +127,17 @@ def csv_text(columns: dict[str, np.ndarray]) -> str:
     return out.getvalue()
 
 
+def csv_row(period: Period) -> list:
+    """The row of ``period``, in :data:`COLUMNS` order."""
+    ref = period.reference
+    return row_values(period.time, ref.position, ref.velocity, period.truth, period.plan)
+
+
 def row_values(
     t: float, ref_pos: np.ndarray, ref_vel: np.ndarray, truth: PlantState, plan: Plan
 ) -> list:
-    """One row in :data:`COLUMNS` order."""
-    b, c = truth.base, truth.body
+    """One row in :data:`COLUMNS` order, by attribute (see :func:`csv_row`)."""
+    b, c, push = truth.base, truth.body, truth.push_force
     return [
         t,
         ref_pos[0],
@@ -149,15 +161,17 @@ def row_values(
         plan.solve_time * 1e6,
         c[1, 0],
         c[1, 1],
-        truth.push_force[0],
-        truth.push_force[1],
+        push[0],
+        push[1],
         plan.iterations,
     ]
 
 
 class Run:
-    """A run in progress; :meth:`rows` yields one row (list in :data:`COLUMNS` order) per
-    period and feeds :attr:`metrics`."""
+    """A run in progress on a :class:`~pepper_mpc.loop.ClosedLoop` (time cursor):
+    :meth:`periods_iter` yields the :class:`Period` records, :meth:`rows` their CSV rows;
+    both feed :attr:`metrics`. The loop is reset at construction and planned when the
+    iteration starts (so ``run.simulator`` may still be reset to another state)."""
 
     def __init__(
         self,
@@ -172,38 +186,29 @@ class Run:
         self.duration = float(scenario.duration if duration is None else duration)
         T = config.controller.period
         self.periods = int(round(self.duration / T)) + 1
-        self.controller = controller or Controller(config)
-        self.simulator = simulator or make_simulator(config)
-        start = scenario.path.at_distance(0.0)[0]
-        self.simulator.reset(RobotState.at_rest(start))
-        for push in scenario.pushes:
-            self.simulator.add_push(push)
-        self.controller.reset()
+        self.loop = ClosedLoop(
+            config,
+            scenario.path,
+            Cursor.TIME,
+            pushes=scenario.pushes,
+            controller=controller,
+            simulator=simulator,
+        )
+        self.controller = self.loop.controller
+        self.simulator = self.loop.simulator
         self.metrics = MetricsAccumulator(config.robot.support_radius)
 
-    def rows(self) -> Iterator[list]:
-        cfg = self.config
-        T, N = cfg.controller.period, cfg.controller.horizon
-        path = self.scenario.path
+    def periods_iter(self) -> Iterator[Period]:
+        period = self.loop.plan()
         for k in range(self.periods):
-            t = k * T
-            truth = self.simulator.truth()
-            window = path.window(t, N, T)
-            plan = self.controller.step(self.simulator.measure(), window)
-            row = row_values(t, window.position, window.velocity, truth, plan)
-            self.metrics.add(
-                window.position,
-                truth.base[0],
-                truth.yaw,
-                truth.body[0],
-                truth.cop,
-                plan.status,
-                row[19],
-                truth.fallen,
-            )
-            yield row
+            self.metrics.add(period)
+            yield period
             if k + 1 < self.periods:
-                self.simulator.step(plan.command)
+                period = self.loop.advance()
+
+    def rows(self) -> Iterator[list]:
+        for period in self.periods_iter():
+            yield csv_row(period)
 
 
 def simulate(

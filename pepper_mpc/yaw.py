@@ -33,6 +33,27 @@ def desired_headings(velocities: np.ndarray, current: float, min_speed: float = 
     return out
 
 
+def _held(yaw: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The plan of a heading already held with zero rate: the yaw stays, no acceleration.
+
+    This is what the loop of :func:`plan_yaw` computes then, exactly (zero error and zero
+    rate give brake = 0, since sqrt(T*T/4) == T/2 in IEEE arithmetic, so target = acc =
+    new_rate = 0), without its n Python iterations: every period of ``fixed`` mode once the
+    heading is held takes this path.
+    """
+    return np.full(n, float(yaw)), np.zeros(n)
+
+
+def plan_yaw_to(
+    yaw: float, rate: float, target: float, n: int, T: float, rate_max: float, acc_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`plan_yaw` toward the constant heading ``target`` over ``n`` samples (the
+    ``fixed`` mode), without building the desired headings when it is already held."""
+    if rate == 0.0 and yaw == target:
+        return _held(yaw, n)
+    return plan_yaw(yaw, rate, np.full(n, target), T, rate_max, acc_max)
+
+
 def plan_yaw(
     yaw: float, rate: float, desired: np.ndarray, T: float, rate_max: float, acc_max: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -47,11 +68,7 @@ def plan_yaw(
     """
     n = len(desired)
     if rate == 0.0 and bool((desired == yaw).all()):
-        # Fast path (every period of ``fixed`` mode once the heading is held): with zero
-        # error and zero rate the loop below computes brake = 0 (sqrt(T*T/4) == T/2 exactly
-        # in IEEE arithmetic), target = acc = new_rate = 0, so the yaw stays and the
-        # acceleration is 0 at every sample; the same numbers without n Python iterations.
-        return np.full(n, float(yaw)), np.zeros(n)
+        return _held(yaw, n)
     yaws, accs = np.empty(n), np.empty(n)
     for i in range(n):
         err = desired[i] - yaw - T * rate / 2.0
