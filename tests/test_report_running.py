@@ -29,12 +29,10 @@ def test_missing_plant_is_reported_not_faked(monkeypatch, tmp_path) -> None:
     assert (tmp_path / "fig8.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_mujoco_runs_are_not_run_without_mujoco(monkeypatch) -> None:
-    real = running.importlib.util.find_spec
-    monkeypatch.setattr(
-        running.importlib.util, "find_spec", lambda name: None if name == "mujoco" else real(name)
-    )
+def test_a_plant_outside_the_registry_is_not_run(monkeypatch) -> None:
+    monkeypatch.delitem(running.SIMULATORS, "mujoco", raising=False)  # as without MuJoCo
     assert "MuJoCo is not installed" in running.plant_unavailable("mujoco")
+    assert "no simulator 'other'" in running.plant_unavailable("other")
     assert running.plant_unavailable("dynamic") is None
     assert running.plant_unavailable("kinematic") is None
 

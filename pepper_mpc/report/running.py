@@ -9,20 +9,24 @@ still made. Nothing is put in their place.
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from collections.abc import Iterable
 from pathlib import Path as FilePath
 
 from ..runner import simulate
+from ..sim import SIMULATORS
 from .spec import Experiment, Results
+
+#: How to get a plant that is an optional extra.
+INSTALL_HINTS = {"mujoco": "MuJoCo is not installed: pip install 'pepper-mpc[mujoco]'"}
 
 
 def plant_unavailable(kind: str) -> str | None:
-    """Why runs on the plant ``kind`` (``sim.kind``) cannot be made here, or None."""
-    if kind == "mujoco" and importlib.util.find_spec("mujoco") is None:
-        return "not run: MuJoCo is not installed (pip install 'pepper-mpc[mujoco]')"
-    return None
+    """Why runs on the plant ``kind`` (``sim.kind``) cannot be made here (it is not in the
+    simulator registry), or None."""
+    if kind in SIMULATORS:
+        return None
+    return f"not run: {INSTALL_HINTS.get(kind, f'no simulator {kind!r} is registered')}"
 
 
 class Progress:
