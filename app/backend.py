@@ -641,6 +641,10 @@ class Session:
                 "sim.kind",
                 "dashboard",
             )
+        if config.sim.kind == "mujoco":  # its MJCF's own checks (heights, stable servo rates)
+            from pepper_mpc.sim.mujoco import check_config
+
+            check_config(config)
 
     # ----------------------------------------------------------------- changes (any thread)
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from .config import Config, resolve_preset, with_overrides
 from .geometry import triangle_edge_normals
+from .metrics import point_support_margin
 from .model import Command, RobotState
 from .runner import Run
 from .scenarios import Scenario
@@ -73,6 +74,9 @@ class CopComparison:
         residual_max: max of ``|full - contact|`` (mm): the check that nothing is missing.
         base_acc_at_max: |b''| (m/s^2) when the difference is largest.
         lean_acc_at_max: |o''| (m/s^2) of the body offset then.
+        spin_estimate_at_max: ``I_c |o''| / (L M g)`` (mm): the CoP shift of the upper
+            body's own rotational inertia ``I_c`` (about its CoM) as it turns at
+            ``theta'' = o'' / L`` while leaning; eq 4 treats the body as a point mass.
     """
 
     preset: str
@@ -90,6 +94,7 @@ class CopComparison:
     residual_max: float
     base_acc_at_max: float
     lean_acc_at_max: float
+    spin_estimate_at_max: float = math.nan
     summary: RunSummary | None = None
 
 
@@ -140,8 +145,19 @@ def cop_comparison(
         residual_max=float(_norm_mm(arr["full"], arr["contact"]).max()),
         base_acc_at_max=float(np.linalg.norm(arr["b"][k])),
         lean_acc_at_max=float(np.linalg.norm(arr["o"][k])),
+        spin_estimate_at_max=1e3 * _body_spin_inertia(config) * float(np.linalg.norm(arr["o"][k])),
         summary=summary.result(run.metrics.result()),
     )
+
+
+def _body_spin_inertia(config: Config) -> float:
+    """``I_c / (L M g)`` (s^2): the upper body's moment of inertia about a horizontal axis
+    through its CoM (solid cylinder, ``mujoco.body_radius`` and ``body_length``) over the
+    lean arm ``L`` and the weight."""
+    robot, mj = config.robot, config.mujoco
+    inertia = robot.body_mass * (3 * mj.body_radius**2 + mj.body_length**2) / 12.0
+    L = robot.body_height - mj.hip_height
+    return inertia / (L * robot.total_mass * robot.gravity)
 
 
 # ----------------------------------------------------------------------------- runs
@@ -156,6 +172,7 @@ class RunSummary:
             from the run's metrics. lifted_periods: periods in which a wheel left the floor
             (MuJoCo: any MuJoCo step; dynamic plant: tilt > 0 at the period's end);
             first_lift: time of the first (s, NaN if none); max_tilt (rad).
+        t, margin, lifted: per period: time (s), CoP margin to D (m), a wheel lifted.
     """
 
     preset: str
@@ -170,6 +187,9 @@ class RunSummary:
     first_lift: float
     max_tilt: float
     slip_periods: int = 0
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    margin: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lifted: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 class _Summary:
@@ -179,9 +199,13 @@ class _Summary:
         self.slipped = 0
         self.first = math.nan
         self.max_tilt = 0.0
+        self.r = config.robot.support_radius
+        self.series: list[tuple[float, float, bool]] = []
 
     def add(self, sim, truth) -> None:
         lifted = bool(getattr(sim, "lifted_in_step", np.zeros(1)).any()) or truth.tilt > 0
+        margin = point_support_margin(truth.cop, truth.base[0], truth.yaw, self.r)
+        self.series.append((float(truth.time), margin, lifted))
         if lifted:
             self.lifted += 1
             if math.isnan(self.first):
@@ -203,6 +227,9 @@ class _Summary:
             first_lift=self.first,
             max_tilt=self.max_tilt,
             slip_periods=self.slipped,
+            t=np.array([row[0] for row in self.series]),
+            margin=np.array([row[1] for row in self.series]),
+            lifted=np.array([row[2] for row in self.series], dtype=bool),
         )
 
 
@@ -232,14 +259,39 @@ class TipThreshold:
     """Smallest force (N) of a push of ``duration`` (s) that lifts a wheel, per plant.
 
     ``model``: ``M g d / h`` (N), the same for every duration (eq 4 with a rigid robot whose
-    wheels hold it: the push's moment ``h F`` moves the CoP at once). NaN: not reached below
-    :data:`PUSH_MAX_FORCE`.
+    wheels hold it: the push's moment ``h F`` moves the CoP at once). ``servo_model``: the
+    same divided by :func:`servo_overshoot` of the MuJoCo hip (for a long push). NaN: not
+    reached below :data:`PUSH_MAX_FORCE`.
     """
 
     duration: float
     mujoco: float
     dynamic: float
     model: float
+    servo_model: float = math.nan
+
+
+def servo_overshoot(inertia: float, stiffness: float, damping: float) -> float:
+    """Peak of the force a spring-damper passes to its base, over a step force on its mass
+    (>= 1): ``1 - min_t x''(t)``, ``x''(t) = e^(-zeta w t) (cos w_d t - zeta / sqrt(1 -
+    zeta^2) sin w_d t)`` per unit step (underdamped; 1 when critically damped or over)."""
+    w = math.sqrt(stiffness / inertia)
+    zeta = damping / (2.0 * math.sqrt(stiffness * inertia))
+    if zeta >= 1.0:
+        return 1.0
+    wd = w * math.sqrt(1.0 - zeta * zeta)
+    t = np.linspace(0.0, 10.0 / w, 20001)
+    acc = np.exp(-zeta * w * t) * (np.cos(wd * t) - zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    return float(1.0 - acc.min())
+
+
+def hip_overshoot(config: Config) -> float:
+    """:func:`servo_overshoot` of the MuJoCo hip: the upper body's inertia about the pivot
+    (``m_c L^2`` plus its own), ``mujoco.hip_stiffness`` and ``hip_damping``."""
+    robot, mj = config.robot, config.mujoco
+    L = robot.body_height - mj.hip_height
+    own = robot.body_mass * (3 * mj.body_radius**2 + mj.body_length**2) / 12.0
+    return servo_overshoot(robot.body_mass * L * L + own, mj.hip_stiffness, mj.hip_damping)
 
 
 def model_threshold(config: Config, direction: np.ndarray = PUSH_DIRECTION) -> float:
@@ -265,11 +317,11 @@ def _lifts(sim, kind: str, force: float, duration: float, step: float) -> bool:
     return False
 
 
-def _threshold(sim, kind: str, duration: float, step: float) -> float:
+def _threshold(sim, kind: str, duration: float, step: float, resolution: float) -> float:
     lo, hi = 0.0, PUSH_MAX_FORCE
     if not _lifts(sim, kind, hi, duration, step):
         return math.nan
-    while hi - lo > PUSH_RESOLUTION:
+    while hi - lo > resolution:
         mid = (lo + hi) / 2.0
         if _lifts(sim, kind, mid, duration, step):
             hi = mid
@@ -279,7 +331,9 @@ def _threshold(sim, kind: str, duration: float, step: float) -> float:
 
 
 def tipping_thresholds(
-    config: Config | None = None, durations: tuple[float, ...] = PUSH_DURATIONS
+    config: Config | None = None,
+    durations: tuple[float, ...] = PUSH_DURATIONS,
+    resolution: float = PUSH_RESOLUTION,
 ) -> list[TipThreshold]:
     """Bisection of the lifting force for each push duration, robot at rest, commands held
     at zero (the plant alone: its wheel and hip servos, no MPC), control step 0.02 s."""
@@ -290,15 +344,51 @@ def tipping_thresholds(
     mj = _simulator(config)
     dyn = DynamicSimulator(with_overrides(config, ["sim.slip_noise=0", "sim.encoder_noise=0"]))
     model = model_threshold(config)
+    servo_model = model / hip_overshoot(config)
     return [
         TipThreshold(
             duration=tau,
-            mujoco=_threshold(mj, "mujoco", tau, step),
-            dynamic=_threshold(dyn, "dynamic", tau, step),
+            mujoco=_threshold(mj, "mujoco", tau, step, resolution),
+            dynamic=_threshold(dyn, "dynamic", tau, step, resolution),
             model=model,
+            servo_model=servo_model,
         )
         for tau in durations
     ]
+
+
+# ----------------------------------------------------------------------------- cost
+
+
+@dataclass(frozen=True)
+class Cost:
+    """What the MuJoCo plant costs in a closed-loop run (wall times on this machine).
+
+    Attributes:
+        step_ms_median, step_ms_p90: the plant's :meth:`step` per control period (ms).
+        periods_per_second: the whole closed loop (controller and plant).
+    """
+
+    scenario: str
+    step_ms_median: float
+    step_ms_p90: float
+    periods_per_second: float
+
+
+def cost(scenario: str = "sharp_turn", solver: str = "daqp") -> Cost:
+    """Time ``paper_set1`` in closed loop on ``scenario`` on the MuJoCo plant."""
+    import time
+
+    config = mujoco_config("paper_set1", f"controller.solver={solver}")
+    sim = _simulator(config)
+    run = Run(config, Scenario.named(scenario), simulator=sim)
+    steps, start, periods = [], time.perf_counter(), 0
+    for _ in run.rows():
+        periods += 1
+        steps.append(sim.step_seconds)
+    wall = time.perf_counter() - start
+    ms = 1e3 * np.array(steps[1:])
+    return Cost(scenario, float(np.median(ms)), float(np.percentile(ms, 90)), periods / wall)
 
 
 # ----------------------------------------------------------------------------- all
@@ -328,8 +418,8 @@ def crosscheck(quick: bool = False) -> CrossCheck:
     out = CrossCheck()
     for scenario in ("sharp_turn", "high_speed"):
         out.cop.append(cop_comparison("paper_set1", scenario, duration=duration))
-    durations = (0.1, 1.0) if quick else PUSH_DURATIONS
-    out.tipping = tipping_thresholds(durations=durations)
+    durations = (0.02, 0.2) if quick else PUSH_DURATIONS
+    out.tipping = tipping_thresholds(durations=durations, resolution=2.0 if quick else 0.5)
     for plant in ("mujoco", "dynamic"):
         for preset in ("paper_one_mass", "paper_set1"):
             out.high_speed.append(run_summary(preset, "high_speed", plant, duration=duration))
@@ -350,24 +440,29 @@ def markdown(result: CrossCheck) -> str:
     ]
     lines += [
         "| run | RMS | max | at | arc + vertical acc. (RMS) | rotational inertia (RMS) "
-        "| Newton-Euler residual (max) | b'' at max | o'' at max |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| Newton-Euler residual (max) | b'' at max | o'' at max | I_c o'' / (L M g) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in result.cop:
         lines.append(
             f"| {c.preset}, {c.scenario} | {c.rms:.2f} mm | {c.max:.2f} mm | {c.at:.1f} s "
             f"| {c.heights_rms:.2f} mm | {c.inertia_rms:.2f} mm | {c.residual_max:.3f} mm "
-            f"| {c.base_acc_at_max:.2f} m/s^2 | {c.lean_acc_at_max:.2f} m/s^2 |"
+            f"| {c.base_acc_at_max:.2f} m/s^2 | {c.lean_acc_at_max:.2f} m/s^2 "
+            f"| {c.spin_estimate_at_max:.2f} mm |"
         )
     lines += [
         "",
         "Smallest sideways (+y) push on the upper body that lifts a wheel, robot at rest:",
         "",
     ]
-    lines += ["| duration | MuJoCo | dynamic plant | model M g d / h |", "|---|---|---|---|"]
+    lines += [
+        "| duration | MuJoCo | dynamic plant | model M g d / h | model / hip servo overshoot |",
+        "|---|---|---|---|---|",
+    ]
     for tip in result.tipping:
         lines.append(
-            f"| {tip.duration:g} s | {_f(tip.mujoco)} N | {_f(tip.dynamic)} N | {tip.model:.1f} N |"
+            f"| {tip.duration:g} s | {_f(tip.mujoco)} N | {_f(tip.dynamic)} N | {tip.model:.1f} N "
+            f"| {tip.servo_model:.1f} N |"
         )
     for title, runs in (
         ("High speed (`high_speed`), 1-mass against 2-mass model:", result.high_speed),
@@ -391,7 +486,16 @@ def markdown(result: CrossCheck) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pepper_mpc.crosscheck", description=__doc__)
     parser.add_argument("--quick", action="store_true", help="short runs, coarse push grid")
+    parser.add_argument("--cost", action="store_true", help="only time the plant (daqp)")
     args = parser.parse_args(argv)
+    if args.cost:
+        for scenario in ("sharp_turn", "high_speed"):
+            c = cost(scenario)
+            print(
+                f"{scenario}: plant {c.step_ms_median:.2f} ms per period (median, p90 "
+                f"{c.step_ms_p90:.2f} ms), closed loop {c.periods_per_second:.0f} periods/s"
+            )
+        return 0
     print(markdown(crosscheck(args.quick)), end="")
     return 0
 
@@ -401,11 +505,13 @@ if __name__ == "__main__":
 
 
 __all__ = [
+    "Cost",
     "CopComparison",
     "CrossCheck",
     "RunSummary",
     "TipThreshold",
     "cop_comparison",
+    "cost",
     "crosscheck",
     "markdown",
     "model_threshold",

@@ -171,6 +171,9 @@ def test_mjcf_is_built_from_the_configuration_and_checked():
     assert 'mass="20"' in text and "<mesh" not in text
     with pytest.raises(ConfigError, match="mujoco.hip_height"):
         MujocoSimulator(pm.with_overrides(pm.Config(), ["mujoco.hip_height=0.8"]))
+    with pytest.raises(ConfigError, match="mujoco.wheel_gain"):  # diverges at 2 ms
+        MujocoSimulator(pm.with_overrides(pm.Config(), ["mujoco.wheel_gain=6000"]))
+    MujocoSimulator(pm.with_overrides(pm.Config(), ["mujoco.wheel_gain=6000", "mujoco.dt=0.001"]))
 
 
 def test_registry_and_dashboard_offer_the_mujoco_plant():
@@ -200,3 +203,12 @@ def test_registry_and_dashboard_offer_the_mujoco_plant():
     session.reset()
     session.apply_pending()
     assert not session.snapshot().main.fallen and session.snapshot().main.pose.tilt == 0.0
+
+
+def test_dashboard_refuses_a_mujoco_configuration_it_cannot_build():
+    from app.backend import Session
+
+    session = Session(pm.Config(), playing=False)
+    session.update_config({"sim": {"kind": "mujoco"}})
+    with pytest.raises(ConfigError, match="mujoco.wheel_gain"):
+        session.update_config({"mujoco": {"wheel_gain": 6000.0}})

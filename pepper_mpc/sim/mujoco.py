@@ -108,6 +108,8 @@ WHEEL_ANGLES = np.radians([-60.0, 60.0, 180.0])
 OPPOSITE_EDGE = (1, 2, 0)
 #: Settling time at construction (s): the contacts compress under the robot's weight.
 SETTLE_TIME = 0.3
+#: Largest ``3 K dt / m_b`` and ``kd dt / I_c`` accepted (explicit servos; see check_config).
+STABLE_RATE = 1.5
 #: Largest lean the hip servos are asked for, as a fraction of L (keeps asin defined).
 MAX_LEAN_FRACTION = 0.95
 
@@ -141,6 +143,21 @@ def check_config(config: Config) -> None:
         raise ConfigError(
             f"must be above robot.base_height ({robot.base_height} m), got {mj.hip_height}",
             "mujoco.hip_height",
+        )
+    # Explicit servos (Euler): measured stable to 4000 N s/m at 2 ms, diverging at 6000.
+    rate = 3.0 * mj.wheel_gain * mj.dt / robot.base_mass
+    if rate > STABLE_RATE:
+        raise ConfigError(
+            f"3 K dt / m_b = {rate:.2f} > {STABLE_RATE}: the explicit wheel servos would "
+            "diverge; lower mujoco.wheel_gain or mujoco.dt",
+            "mujoco.wheel_gain",
+        )
+    own = robot.body_mass * (3 * mj.body_radius**2 + mj.body_length**2) / 12.0
+    if mj.hip_damping * mj.dt / own > STABLE_RATE:
+        raise ConfigError(
+            f"kd dt / I_c = {mj.hip_damping * mj.dt / own:.2f} > {STABLE_RATE}: the explicit "
+            "hip servos would diverge; lower mujoco.hip_damping or mujoco.dt",
+            "mujoco.hip_damping",
         )
     if not mj.wheel_radius < robot.base_height:
         raise ConfigError(
