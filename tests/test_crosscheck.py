@@ -41,7 +41,7 @@ def test_servo_overshoot_matches_a_stepped_spring_damper():
     assert cc.servo_overshoot(1.0, 1.0, 3.0) == 1.0  # overdamped: no overshoot
 
 
-def test_section_without_mujoco_says_so(monkeypatch):
+def test_section_without_mujoco_says_so(monkeypatch, tmp_path):
     monkeypatch.setattr(section, "_available", lambda: False)
     results = Results()
     exps = section.experiments(quick=True)
@@ -49,6 +49,10 @@ def test_section_without_mujoco_says_so(monkeypatch):
         results.computed[exp.key] = exp.compute(True)
     claims = [c for exp in exps for c in exp.claims(results)]
     assert claims and all(c.holds is None and "not installed" in c.evidence for c in claims)
+    pytest.importorskip("matplotlib", reason="the figures need the [report] extra")
+    for exp in exps:  # each figure says it was not run
+        exp.plot(exp, results, tmp_path / exp.figure)
+        assert (tmp_path / exp.figure).read_bytes()[:4] == b"\x89PNG"
 
 
 def test_newton_euler_closes_the_contact_cop_and_eq4_is_within_a_centimetre():

@@ -102,6 +102,10 @@ def test_quick_report_writes_every_file_it_promises(quick) -> None:
         "high_speed.png",
         "push.png",
         "feedback.png",
+        "mujoco_cop.png",  # the MuJoCo sections: their figure, or one saying they were not run
+        "mujoco_tipping.png",
+        "mujoco_high_speed.png",
+        "mujoco_loops.png",
     }
     for name in names:
         data = (out / name).read_bytes()
