@@ -1,8 +1,8 @@
 """The ``pepper-mpc`` command line.
 
-``run``, ``presets`` and ``validate`` live here. ``dashboard``, ``bench`` and ``report`` are
-imported only when asked for (``pepper-mpc run`` never imports the dashboard); each such
-module defines ``add_arguments(parser)`` and ``run(args) -> int``.
+``run``, ``presets`` and ``validate`` live here. ``dashboard``, ``bench``, ``report`` and
+``tune`` are imported only when asked for (``pepper-mpc run`` never imports the dashboard);
+each such module defines ``add_arguments(parser)`` and ``run(args) -> int``.
 
 Exit codes: 0 success (a run in which the robot fell still exits 0); 2 bad arguments or
 configuration, with a one-line message on stderr naming the problem; 1 internal error.
@@ -24,6 +24,7 @@ LAZY_COMMANDS = {
     "dashboard": ("app.cli", "start the live tuning dashboard (viser, on 127.0.0.1)"),
     "bench": ("pepper_mpc.bench", "benchmark the control period against alternatives"),
     "report": ("pepper_mpc.report", "regenerate the paper's figures and a report"),
+    "tune": ("pepper_mpc.tune", "the Pareto front of the weights over scenarios (Optuna)"),
 }
 
 
