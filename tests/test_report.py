@@ -23,6 +23,7 @@ import pytest
 import pepper_mpc as pm
 from pepper_mpc import cli, report
 from pepper_mpc.report import feedback
+from pepper_mpc.sim import SIMULATORS
 
 QUICK = report.QUICK_DURATIONS
 R_TILDE_ROWS = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
@@ -43,13 +44,6 @@ def run(
     if no_pushes:
         sc = dataclasses.replace(sc, pushes=())
     return pm.simulate(cfg, sc, duration)
-
-
-def have_dynamic() -> bool:
-    return (Path(pm.__file__).parent / "sim" / "dynamic.py").exists()
-
-
-needs_dynamic = pytest.mark.skipif(not have_dynamic(), reason="no dynamic simulator")
 
 
 def ratio_by_hand(log: pm.RunLog) -> np.ndarray:
@@ -148,8 +142,12 @@ def test_every_claim_is_in_the_text_with_its_verdict(quick) -> None:
         assert f"**{words[c['holds']]}** ({c['paper']}): {c['evidence']}" in text
         mark = {True: "yes", False: "NO", None: "n/a"}[c["holds"]]
         assert f"- [{mark}] {c['key']}: " in text
-    if have_dynamic():
-        assert all(c["holds"] is not None for c in record["claims"])
+    # Every claim is checked, but those of a plant that is not installed here (MuJoCo is an
+    # optional extra): those say "not checked" and why.
+    absent = {"mujoco"} - set(SIMULATORS)
+    for c in record["claims"]:
+        optional = any(c["experiment"].startswith(f"{kind}_") for kind in absent)
+        assert (c["holds"] is None) is optional, c["key"]
 
 
 # ----------------------------------------------------------------------------- Figs. 5-7
@@ -281,7 +279,6 @@ def test_alpha3_tradeoff_verdicts_match_the_runs(quick) -> None:
 # ----------------------------------------------------------------------------- dynamic plant
 
 
-@needs_dynamic
 def test_fig8_open_loop_drift_verdict_matches_the_runs(quick) -> None:
     d = QUICK["sharp_turn"]
     op = run("paper_open_loop", "sharp_turn", duration=d)
@@ -307,7 +304,6 @@ def test_fig8_open_loop_drift_verdict_matches_the_runs(quick) -> None:
     assert verdict(quick[1], "fig8.smoothness") is bool(jo > jc)
 
 
-@needs_dynamic
 def test_high_speed_verdicts_match_the_runs(quick) -> None:
     d = QUICK["high_speed"]
     fell = lambda lg: bool(lg.columns["fallen"].max() > 0)  # noqa: E731
@@ -324,7 +320,6 @@ def test_high_speed_verdicts_match_the_runs(quick) -> None:
     assert verdict(quick[1], "high_speed.kinematic") is True
 
 
-@needs_dynamic
 def test_push_closed_loop_reacts_and_recovers_open_loop_does_not(quick) -> None:
     d = QUICK["push"]
     logs = {
@@ -366,7 +361,6 @@ def test_report_refuses_an_out_path_that_is_a_file(tmp_path, capsys) -> None:
     assert "not a folder" in capsys.readouterr().err
 
 
-@needs_dynamic
 def test_feedback_verdicts_match_the_runs(quick) -> None:
     runs = quick[1]["runs"]
     lags = feedback.LAGS_QUICK
