@@ -3,13 +3,16 @@
 It prints the URL it really got (a line beginning ``http://``; viser moves to the next port
 when the asked one is busy), serves the page, runs the MPC loop in real time and stops on
 Ctrl-C or after ``--max-seconds``. The default host is loopback; any other host is warned
-about on stderr (the page has no authentication and can write presets).
+about on stderr, and the page then needs the secret token printed in the URL. The server
+answers only to its own address (and ``--allow-host`` names) and only to its own page
+(``app/security.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import ipaddress
+import logging
 import math
 import sys
 import threading
@@ -20,6 +23,8 @@ from pathlib import Path
 DEFAULT_PRESETS_DIR = Path("~/.config/pepper-mpc/presets")
 #: Frame rate of the scene (Hz).
 FRAME_RATE = 30.0
+
+_log = logging.getLogger("pepper_mpc.dashboard")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +57,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NAME",
         help="initial path: 'loop' or a named scenario (default: the preset's path, else 'loop')",
+    )
+    parser.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="another name the page may be reached by (repeatable); requests naming any "
+        "other host are refused (DNS rebinding)",
     )
     parser.add_argument("--paused", action="store_true", help="start paused")
     parser.add_argument(
@@ -125,6 +138,9 @@ class Dashboard:
         presets_dir: folder of the user's presets.
         config: initial configuration; preset: its name.
         playing: start playing.
+        allowed_hosts: other names the page may be reached by (``--allow-host``).
+        token: secret the page's URL must carry (``None``: none; required off loopback by
+            :func:`run`).
     """
 
     def __init__(
@@ -136,20 +152,22 @@ class Dashboard:
         preset: str,
         playing: bool = True,
         scenario: str | None = None,
+        allowed_hosts: tuple[str, ...] = (),
+        token: str | None = None,
     ) -> None:
-        import viser
-
         from .backend import Session
         from .panel import Panel
         from .presets import PresetStore
         from .scene import Scene
+        from .security import Guard, make_server
 
         self.store = PresetStore(presets_dir)
         self.session = Session(config, preset=preset, playing=playing)
         if scenario is not None:
             self.session.load_scenario(scenario)
             self.session.apply_pending()
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.guard = Guard(host, allowed_hosts, token)
+        self.server = make_server(self.guard, port)
         self.scene = Scene(self.server)
         self.panel = Panel(
             self.server, self.session, self.store, see_through=self.scene.robot.see_through
@@ -159,6 +177,7 @@ class Dashboard:
         camera.look_at = (1.3, 1.1, 0.2)
         camera.up = (0.0, 0.0, 1.0)
         self.frames = 0
+        self.frame_errors = 0
         self._stop_frames = threading.Event()
         self._frame_thread: threading.Thread | None = None
 
@@ -185,7 +204,12 @@ class Dashboard:
         while not self._stop_frames.is_set() and (
             max_seconds is None or time.monotonic() - start < max_seconds
         ):
-            self.frame()
+            try:
+                self.frame()
+            except Exception:  # noqa: BLE001 - the page and the loop go on; logged
+                self.frame_errors += 1
+                if self.frame_errors <= 10 or self.frame_errors % 1000 == 0:
+                    _log.exception("frame %d failed (%d so far)", self.frames, self.frame_errors)
             next_frame += period
             delay = next_frame - time.monotonic()
             if delay > 0:
@@ -215,10 +239,15 @@ def run(args: argparse.Namespace) -> int:
 
     store = PresetStore(args.presets_dir)
     config, preset = _initial_config(args, store)
+    token = None
     if not is_loopback(args.host):
+        from .security import Guard
+
+        token = Guard.new_token()
         print(
             f"pepper-mpc dashboard: warning: listening on {args.host}, reachable from other "
-            "machines; the page has no password and can write presets",
+            "machines; the page needs the token in the URL below (keep it secret: it can "
+            "write presets), and the connection is not encrypted",
             file=sys.stderr,
         )
     if not 0 <= args.port <= 65535:
@@ -232,10 +261,11 @@ def run(args: argparse.Namespace) -> int:
         preset,
         playing=not args.paused,
         scenario=args.scenario,
+        allowed_hosts=tuple(args.allow_host),
+        token=token,
     )
     dash.session.set_sim_speed(args.sim_speed)
-    host = args.host if ":" not in args.host else f"[{args.host}]"
-    print(f"http://{host}:{dash.port}/", flush=True)
+    print(dash.guard.url(args.host), flush=True)
     print(
         f"pepper-mpc dashboard: preset {preset!r}, user presets in {store.user_dir}; "
         "Ctrl-C to stop",

@@ -34,6 +34,7 @@ from .backend import (
     scenario_names,
 )
 from .presets import SHIPPED_SUFFIX, PresetExistsError, PresetStore, validate_name
+from .security import escape_markdown, send_download
 
 #: Widgets with more waypoints than this get no drag gizmos (one gizmo per waypoint).
 MAX_GIZMOS = 40
@@ -479,7 +480,7 @@ class Panel:
 
     def say(self, text: str, error: bool = False, event: Any = None) -> None:
         """Show ``text`` under the presets (every tab) and notify the client that acted."""
-        self.message.content = ("**Error:** " if error else "") + text.replace("\n", " ")
+        self.message.content = ("**Error:** " if error else "") + escape_markdown(text)
         _notify(event, "Refused" if error else "Done", text, error)
 
     # ----------------------------------------------------------------- run
@@ -625,9 +626,10 @@ class Panel:
         except ConfigError:
             name = "preset"
         target = event.client if event.client is not None else self.server
-        target.send_file_download(
-            f"{name}.yaml", self.store.text(config, name).encode(), save_immediately=True
-        )
+        try:
+            send_download(target, f"{name}.yaml", self.store.text(config, name).encode())
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
 
     def _upload_preset(self, event: Any) -> None:
         upload = self.upload.value
@@ -680,9 +682,10 @@ class Panel:
 
     def _export_path(self, event: Any) -> None:
         target = event.client if event.client is not None else self.server
-        target.send_file_download(
-            "path.yaml", self.session.path_yaml().encode(), save_immediately=True
-        )
+        try:
+            send_download(target, "path.yaml", self.session.path_yaml().encode())
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
 
     def _download_csv(self, event: Any, ghost: bool = False) -> None:
         try:
@@ -691,9 +694,10 @@ class Panel:
             self.say(str(exc), True, event)
             return
         target = event.client if event.client is not None else self.server
-        target.send_file_download(
-            "ghost_run.csv" if ghost else "run.csv", text.encode(), save_immediately=True
-        )
+        try:
+            send_download(target, "ghost_run.csv" if ghost else "run.csv", text.encode())
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event)
 
     def _rebuild_gizmos(self, force: bool = False) -> None:
         with self._gizmo_lock:
@@ -829,7 +833,10 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
     lanes = [snap.main] + ([snap.ghost] if snap.ghost is not None else [])
     head = (
         "| | "
-        + " | ".join("main" if lane.label == "main" else f"ghost ({lane.preset})" for lane in lanes)
+        + " | ".join(
+            "main" if lane.label == "main" else f"ghost ({escape_markdown(lane.preset)})"
+            for lane in lanes
+        )
         + " |"
     )
     rows = [head, "|---|" + "---|" * len(lanes)]
@@ -862,7 +869,10 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
     return (
         f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
         f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
-        f"{weights}\n\n" + "\n".join(rows) + fall + (f"\n\n{snap.message}" if snap.message else "")
+        f"{weights}\n\n"
+        + "\n".join(rows)
+        + fall
+        + (f"\n\n{escape_markdown(snap.message)}" if snap.message else "")
     )
 
 

@@ -811,7 +811,8 @@ def test_cli_warns_when_told_to_listen_elsewhere(tmp_path: Path) -> None:
     assert code == 0, err
     assert url.startswith("http://0.0.0.0:")
     assert [addr for addr, _ in sockets] == ["0.0.0.0"], sockets
-    assert "warning: listening on 0.0.0.0" in err and "no password" in err
+    assert "warning: listening on 0.0.0.0" in err and "token" in err
+    assert "?token=" in url
     _figure(
         "bind_other", f"--host 0.0.0.0: sockets {sockets}; stderr warns: {err.splitlines()[0]!r}"
     )
