@@ -60,6 +60,7 @@ from pepper_mpc.sim import SIMULATORS, PlantState, Push, Simulator, make_simulat
 from pepper_mpc.solvers import available_backends
 
 from .robot_mesh import RobotPose, quat_about, robot_pose
+from .security import RealTimeGuard
 
 #: CSV rows kept per lane: 20 minutes at T = 0.1 s. Older rows are dropped.
 HISTORY_ROWS = 12_000
@@ -79,6 +80,9 @@ DASHBOARD_PATH = PathConfig(
 )
 #: Name of that path in the scenario dropdown.
 LOOP_SCENARIO = "loop"
+#: Shortest control period the dashboard runs (s): the page's slider minimum, enforced for
+#: presets and uploads too (a horizon of 200 at 1 ms took minutes per period).
+MIN_PERIOD = 0.02
 #: Sim speeds accepted (times real time).
 SIM_SPEED_RANGE = (0.05, 8.0)
 
@@ -616,6 +620,8 @@ class Session:
         self.main = Lane("main", config, self.path, preset)
         self.ghost: Lane | None = None
         self.missed_deadlines = 0
+        self.realtime = RealTimeGuard()
+        self._guard_message = ""
         self.latencies: deque[float] = deque(maxlen=LATENCY_SAMPLES)
         self._rtf: deque[tuple[float, float]] = deque(maxlen=RTF_SAMPLES)
         self._interval = config.controller.period
@@ -632,6 +638,14 @@ class Session:
                 f"QP solver {config.controller.solver!r} is not installed "
                 f"(available: {', '.join(available_backends())})",
                 "controller.solver",
+                "dashboard",
+            )
+        if config.controller.period < MIN_PERIOD:
+            # The page's slider minimum: shorter periods cost more than real time here.
+            raise ConfigError(
+                f"the dashboard runs periods of at least {MIN_PERIOD} s, "
+                f"got {config.controller.period}",
+                "controller.period",
                 "dashboard",
             )
         if config.sim.kind not in SIMULATORS:
@@ -790,6 +804,8 @@ class Session:
     def play(self) -> None:
         with self._lock:
             self._playing = True
+        if self._message and self._message == self._guard_message:
+            self._message = ""  # the real-time guard's pause: the user plays again
         self._wake.set()
 
     def pause(self) -> None:
@@ -960,8 +976,11 @@ class Session:
             now = time.monotonic()
             if playing and not was_playing:
                 deadline = now
+            if playing != was_playing:
+                self._publish(advanced=False)  # the page shows Play/Pause from the snapshot
             was_playing = playing
             if playing and now >= deadline:
+                work_start = now
                 self._advance()
                 self._interval = interval
                 self._publish(advanced=True)
@@ -971,6 +990,15 @@ class Session:
                     # The period's work overran its wall budget: count it, do not catch up.
                     self.missed_deadlines += 1
                     deadline = now
+                # Rest so that the server's threads run (security.RealTimeGuard).
+                rest, too_slow = self.realtime.after_period(now - work_start)
+                deadline = max(deadline, now + rest)
+                if too_slow:
+                    with self._lock:
+                        self._playing = False
+                    self._message = self._guard_message = self.realtime.pause_message()
+                    self.realtime.reset()
+                    self._publish(advanced=False)
             self._wake.wait(max(0.0, deadline - now) if playing else 0.1)
             self._wake.clear()
 
@@ -1139,7 +1167,10 @@ class Session:
                 path_line=np.array(line),
                 main=main,
                 ghost=ghost,
-                message=self._message,
+                message=self._message
+                or self.realtime.lag_message(
+                    numbers["rtf"], self._sim_speed, len(self._rtf) if self._playing else 0
+                ),
                 published=published,
                 interval=self._interval,
                 prev_main=prev_main,

@@ -24,6 +24,9 @@ DEFAULT_PRESETS_DIR = Path("~/.config/pepper-mpc/presets")
 #: Frame rate of the scene (Hz).
 FRAME_RATE = 30.0
 
+#: Shortest rest between two frames (s), even when late.
+MIN_FRAME_REST = 0.005
+
 _log = logging.getLogger("pepper_mpc.dashboard")
 
 
@@ -212,10 +215,10 @@ class Dashboard:
                     _log.exception("frame %d failed (%d so far)", self.frames, self.frame_errors)
             next_frame += period
             delay = next_frame - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -period:
+            if delay < -period:
                 next_frame = time.monotonic()  # more than a frame late: do not catch up
+            # Rest even when late, so that the server's own threads run.
+            time.sleep(max(delay, MIN_FRAME_REST))
 
     def start_frame_thread(self) -> None:
         """Run :meth:`run_frames` in a background thread (tests, screenshots) until

@@ -692,3 +692,66 @@ def escape_markdown(text: str, limit: int = 300) -> str:
 
 def _clip(text: str, limit: int = 120) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+# ----------------------------------------------------------------------------- real time
+
+
+class RealTimeGuard:
+    """Keeps the control loop from starving the server, and says when it cannot keep up.
+
+    The QP solvers hold Python's interpreter lock while they solve, so a loop that runs periods
+    back to back (it is late, it does not catch up) leaves the page, the callbacks and the
+    frame loop almost no time: the page stops loading and Pause takes seconds. After each
+    period the loop therefore rests at least :attr:`share` of the time the period's work took
+    (at least :attr:`least` s); a loop that cannot keep up runs slower than asked, and the page
+    says so. When one period's work exceeds :attr:`max_work` s for :attr:`patience` periods in
+    a row (a horizon of 100 with compare mode on a loaded machine), the loop pauses with a
+    message, because the page can then answer only between periods.
+
+    Attributes:
+        share: rest after a period as a share of its work.
+        least: shortest rest (s).
+        max_work: work per period (s) beyond which the loop counts a period as too slow.
+        patience: too-slow periods in a row before the loop pauses.
+        lag: real-time factor below ``lag`` times the asked speed is reported.
+    """
+
+    def __init__(
+        self,
+        share: float = 0.5,
+        least: float = 0.002,
+        max_work: float = 1.0,
+        patience: int = 3,
+        lag: float = 0.8,
+    ) -> None:
+        self.share, self.least = share, least
+        self.max_work, self.patience, self.lag = max_work, patience, lag
+        self.slow_periods = 0
+        self.last_work = 0.0
+
+    def after_period(self, work: float) -> tuple[float, bool]:
+        """(rest before the next period in s, whether to pause) after ``work`` s of work."""
+        self.last_work = work
+        self.slow_periods = self.slow_periods + 1 if work > self.max_work else 0
+        return max(self.least, self.share * work), self.slow_periods >= self.patience
+
+    def reset(self) -> None:
+        self.slow_periods = 0
+
+    def pause_message(self) -> str:
+        return (
+            f"Paused: one control period took {self.last_work:.1f} s of computation here "
+            f"({self.patience} periods in a row over {self.max_work:.1f} s), so the page "
+            "could hardly answer. Lower the horizon, raise the period or turn compare off, "
+            "then Play."
+        )
+
+    def lag_message(self, rtf: float, asked: float, samples: int) -> str:
+        """What to show when the loop runs slower than asked ("" when it keeps up)."""
+        if samples < 10 or rtf >= self.lag * asked:
+            return ""
+        return (
+            f"This machine cannot keep up: the simulation runs at x{rtf:.2g} instead of "
+            f"x{asked:.2g} (periods are not caught up)."
+        )

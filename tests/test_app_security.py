@@ -560,3 +560,123 @@ def test_another_viser_version_is_refused(monkeypatch) -> None:
 def test_limits_are_a_frozen_dataclass() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         security.Limits().max_upload_bytes = 1  # type: ignore[misc]
+
+
+# ----------------------------------------------------------------------------- real time
+
+
+def test_the_server_refuses_periods_below_the_page_range() -> None:
+    """Horizon 200 at T = 1 ms (both accepted by the library) took 163 s per period and
+    starved the server; a preset or an upload is held to the page's minimum period."""
+    from app.backend import MIN_PERIOD, Session
+    from pepper_mpc.config import config_from_dict
+    from pepper_mpc.errors import ConfigError
+
+    session = Session(default_config(), playing=False)
+    with pytest.raises(ConfigError, match="controller.period"):
+        session.update_config({"controller": {"horizon": 200, "period": 0.001}})
+    heavy = config_from_dict({"controller": {"period": 0.001}}, "upload.yaml")
+    with pytest.raises(ConfigError, match="at least"):
+        session.set_config(heavy)
+    assert session.desired_config().controller.period == 0.1 >= MIN_PERIOD
+
+
+def test_a_loop_that_cannot_keep_up_rests_says_so_and_pauses(monkeypatch) -> None:
+    """Periods whose work overruns: the loop rests between them (the server's threads run),
+    reports the real-time factor it reaches, and pauses with a message when one period's
+    work stays over the guard's limit."""
+    from app import backend
+
+    work = 0.12
+    original = backend.Lane.advance
+
+    def slow_advance(self, path):
+        time.sleep(work)
+        original(self, path)
+
+    monkeypatch.setattr(backend.Lane, "advance", slow_advance)
+    session = backend.Session(default_config(), playing=False)
+    session.realtime = security.RealTimeGuard(max_work=10.0)
+    session.set_sim_speed(8.0)  # asks 0.0125 s per period; each takes >= 0.12 s
+    rests: list[float] = []
+    after = session.realtime.after_period
+
+    def recording(w):
+        rest, pause = after(w)
+        rests.append(rest)
+        return rest, pause
+
+    session.realtime.after_period = recording
+    session.start()
+    try:
+        session.play()
+        assert _wait(lambda: "cannot keep up" in session.snapshot().message, timeout=60.0)
+        lagging = session.snapshot()
+        assert all(r >= 0.5 * work for r in rests), rests
+        # A limit of 0.1 s of work per period: three slow periods in a row pause the loop.
+        session.realtime = security.RealTimeGuard(max_work=0.1)
+        assert _wait(lambda: not session.snapshot().playing, timeout=60.0)
+        paused = session.snapshot()
+        assert paused.message.startswith("Paused: one control period took")
+        session.play()
+        assert _wait(lambda: session.snapshot().playing, timeout=30.0)
+    finally:
+        session.stop()
+    _figure(
+        "realtime",
+        f"x8 asked, {work} s of work per period: rests {min(rests):.3f}..{max(rests):.3f} s, "
+        f"real-time factor {lagging.main.numbers['rtf']:.2f}; message {lagging.message!r}; "
+        f"then paused: {paused.message!r}",
+    )
+
+
+def test_heavy_settings_within_the_ranges_leave_the_page_responsive(dash) -> None:
+    """N = 100, T = 0.02 s, dynamic plant, compare on, 4x (the page's own ranges): the real-
+    time factor was 0.04, the page froze and a Reset took 20 s to show. Measured here: the
+    page's HTML while the loop works, the time a Reset and a Pause take to act; the loop
+    either runs (slower than asked, and says so) or pauses itself with a message."""
+    session = dash.session
+    session.update_config(
+        {"controller": {"horizon": 100, "period": 0.02}, "sim": {"kind": "dynamic"}}
+    )
+    session.set_compare(session.desired_config(), preset="heavy")
+    session.set_sim_speed(4.0)
+    session.play()
+
+    def running_or_guarded() -> bool:
+        snap = session.snapshot()
+        return snap.time > 0.05 or snap.message.startswith("Paused: one control period")
+
+    assert _wait(running_or_guarded, timeout=120.0)
+    session.play()  # again, if the guard paused it
+    pages = []
+    for _ in range(3):
+        t0 = time.monotonic()
+        status, _ = _get(dash.port, f"127.0.0.1:{dash.port}")
+        pages.append(time.monotonic() - t0)
+        assert status == 200
+    t0 = time.monotonic()
+    session.reset()
+    assert _wait(lambda: session.snapshot().time < 0.05, timeout=60.0)
+    reset = time.monotonic() - t0
+    session.play()
+    before = session.snapshot().time
+    assert _wait(lambda: session.snapshot().time > before or not session.snapshot().playing, 60)
+    t0 = time.monotonic()
+    session.pause()
+    last, still = session.snapshot().seq, time.monotonic()
+    while time.monotonic() - still < 1.0 and time.monotonic() - t0 < 60:
+        if session.snapshot().seq != last:
+            last, still = session.snapshot().seq, time.monotonic()
+        time.sleep(0.01)
+    pause = still - t0
+    snap = session.snapshot()
+    assert not snap.playing
+    _figure(
+        "heavy",
+        f"N=100 T=0.02 dynamic compare x4: page HTML in {min(pages):.2f}..{max(pages):.2f} s "
+        f"while the loop works, reset shown after {reset:.2f} s, last period {pause:.2f} s "
+        f"after Pause; rtf {session.real_time_factor():.2f}, missed "
+        f"{session.missed_deadlines}, last period's work {session.realtime.last_work:.2f} s; "
+        f"message {snap.message!r}",
+    )
