@@ -682,8 +682,13 @@ _MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~])")
 def escape_markdown(text: str, limit: int = 300) -> str:
     """``text`` (a user string: file name, preset name, message) shown literally by a
     markdown widget: HTML characters become entities, markdown characters are escaped, line
-    breaks become spaces, and it is cut to ``limit`` characters first."""
+    breaks become spaces, addresses are kept from becoming links, and it is cut to ``limit``
+    characters first."""
     text = re.sub(r"[\x00-\x1f\x7f]+", " ", _clip(str(text), limit))
+    # The page's renderer (GFM) turns e-mail addresses, "www." and "scheme://" into links
+    # even when escaped: an invisible word joiner after '@', in "://" and in "www." keeps
+    # them text.
+    text = re.sub(r"(@|:(?=//)|(?i:www)(?=\.))", "\\1\u2060", text)
     text = _MARKDOWN_SPECIAL.sub(r"\\\1", text)  # before the entities: they hold '#'
     for char, entity in (("&", "&amp;"), ("<", "&lt;"), (">", "&gt;"), ('"', "&quot;")):
         text = text.replace(char, entity)

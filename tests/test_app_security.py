@@ -547,8 +547,10 @@ def test_a_flood_of_draw_clicks_is_rate_limited(dash, client) -> None:
 def test_markdown_escaping() -> None:
     shown = security.escape_markdown("<img src=x onerror=alert(1)> [a](http://e) **b**\n# h")
     assert "<" not in shown and ">" not in shown and "\n" not in shown
-    assert "\\[a\\]\\(http://e\\)" in shown and "\\*\\*b\\*\\*" in shown
+    assert "\\[a\\]\\(http:\u2060//e\\)" in shown and "\\*\\*b\\*\\*" in shown
+    assert "a@\u2060evil" in security.escape_markdown("a@evil")  # no mailto: link
     assert len(security.escape_markdown("x" * 10_000)) == 297 + len("\\.") * 3
+    assert "www\u2060\\.e" in security.escape_markdown("www.e")
 
 
 def test_another_viser_version_is_refused(monkeypatch) -> None:
@@ -680,3 +682,37 @@ def test_heavy_settings_within_the_ranges_leave_the_page_responsive(dash) -> Non
         f"{session.missed_deadlines}, last period's work {session.realtime.last_work:.2f} s; "
         f"message {snap.message!r}",
     )
+
+
+@pytest.mark.browser
+def test_an_uploaded_file_name_is_shown_as_text(chromium, dash, tmp_path: Path) -> None:
+    """Uploaded file names were rendered as HTML/Markdown in every tab (remote images, links
+    and forms appeared)."""
+    from pepper_mpc.config import dump_config
+
+    name = '<img id="injected" src="x">[link](mailto:a@evil.test) **bold**.yaml'
+    upload = tmp_path / name
+    upload.write_text(dump_config(default_config()))
+    context = chromium.new_context()
+    try:
+        page = context.new_page()
+        page.set_default_timeout(60_000)
+        page.goto(f"http://127.0.0.1:{dash.port}/")
+        page.wait_for_function(
+            "() => window.__viserMutable && !document.body.innerText.includes('Connecting...')"
+        )
+        with page.expect_file_chooser() as chooser:
+            page.get_by_role("button", name="Upload YAML").click()
+        chooser.value.set_files(str(upload))
+        assert _wait(lambda: "Loaded" in dash.panel.message.content, timeout=60.0)
+        page.wait_for_function("() => document.body.innerText.includes('evil.test')")
+        injected = page.evaluate(
+            "() => [!!document.getElementById('injected'),"
+            " !!document.querySelector('a[href^=\"mailto\"]')]"
+        )
+        shown = page.inner_text("body").replace("\u2060", "")
+    finally:
+        context.close()
+    assert injected == [False, False]
+    assert '<img id="injected" src="x">[link](mailto:a@evil.test) **bold**' in shown
+    _figure("names", f"uploaded name shown as text: {dash.panel.message.content!r}")
