@@ -47,13 +47,13 @@ rates ``K h / M`` and ``kd h / I`` are ~0.1-0.2 at ``h = 2 ms``.
   more than friction gives is *slipping*. The model is a friction-limited traction force, not
   a wheel with rollers: three force directions and one clamp per step cost nothing, keep the
   contacts frictionless across (what rollers do), and still make traction depend on the load
-  as the issue asks. Rolling resistance and the rollers' own dynamics are neglected.
+  as on the robot. Rolling resistance and the rollers' own dynamics are neglected.
 * **Hip**. Position servos on the two hip joints track the commanded offset ``o = c - b``
   converted to angles (inverse of the lean formula above), torque ``kp (theta_ref - theta) +
   kd (theta'_ref - theta') + tau_g``, limited to ``mujoco.hip_torque_limit`` per axis, with
   ``kp = mujoco.hip_stiffness``, ``kd = mujoco.hip_damping`` and ``tau_g`` the gravity
-  torque of the upper body about each axis at the present pose
-  (``mujoco.gravity_compensation``; without it the body sags ``m_c g o / kp``). As in the
+  torque of the upper body about each axis at the reference pose on an upright base, fed
+  forward (``mujoco.gravity_compensation``; without it the body sags ``m_c g o / kp``). As in the
   dynamic plant the reference offset integrates the commanded offset velocity (body minus
   base profile) from the true offset at reset, like a joint servo fed velocity commands.
 
