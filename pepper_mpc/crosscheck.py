@@ -402,6 +402,7 @@ class CrossCheck:
     tipping: list[TipThreshold] = field(default_factory=list)
     high_speed: list[RunSummary] = field(default_factory=list)
     loops: list[RunSummary] = field(default_factory=list)
+    push: list[RunSummary] = field(default_factory=list)
 
 
 #: (label, preset) of the closed/open loop and weight-set comparison on ``sharp_turn``.
@@ -425,6 +426,9 @@ def crosscheck(quick: bool = False) -> CrossCheck:
             out.high_speed.append(run_summary(preset, "high_speed", plant, duration=duration))
         for _, preset in LOOP_RUNS:
             out.loops.append(run_summary(preset, "sharp_turn", plant, duration=duration))
+        for preset in ("paper_set1", "paper_open_loop"):
+            pushed = 8.0 if quick else None
+            out.push.append(run_summary(preset, "push", plant, duration=pushed))
     return out
 
 
@@ -467,6 +471,7 @@ def markdown(result: CrossCheck) -> str:
     for title, runs in (
         ("High speed (`high_speed`), 1-mass against 2-mass model:", result.high_speed),
         ("`sharp_turn`: closed against open loop, weight sets 1 and 2:", result.loops),
+        ("`push` (60 N for 0.2 s sideways at 3 s, backwards at 6 s):", result.push),
     ):
         lines += ["", title, ""]
         lines += [
