@@ -25,17 +25,22 @@ controller:
   period: 0.1            # s, T (paper, Sec. IV)
   solver: piqp           # piqp | daqp (optional extra)
   yaw: fixed             # fixed (the paper) | follow_path (extension, see README)
+  feedback: position     # position (measured positions, predicted rates) | full (README)
+  wheel_lag_compensation: 0.0   # s: feed-forward (v + tau a) / (1 - e) of the wheel loop; off
+  wheel_gain_compensation: 0.0  # fraction e of that feed-forward; off
 limits:
   base_velocity: 1.4     # m/s: Pepper's maximum for short periods (paper, Sec. I)
   base_acceleration: 1.7 # m/s^2: same
   yaw_rate: 2.0          # rad/s: choice (only used with yaw: follow_path)
   yaw_acceleration: 4.0  # rad/s^2: choice (only used with yaw: follow_path)
+  acceleration_shape: box  # box (the paper's per-axis rows) | polygon (|a| bounded, README)
+  acceleration_sides: 8    # sides of the inscribed polygon (acceleration_shape: polygon)
 sim:
   kind: kinematic        # kinematic (exact model) | dynamic (lag, slip, noise, tipping)
   seed: 0                # seed of the dynamic plant's numpy Generator (slip and encoder noise)
   dt: 0.005              # s: internal step of the dynamic plant (T / 20; exact where linear)
-  wheel_lag: 0.02        # s: choice, a wheel velocity loop of ~8 Hz bandwidth; the closed loop
-                         # at T = 0.1 s degrades above ~0.03 s (README_sim, measured)
+  wheel_lag: 0.05        # s: choice, a ~3 Hz wheel velocity loop carrying the 28 kg robot
+                         # (no published value for Pepper; README: why, and 0..0.1 s measured)
   wheel_tracking_error: 0.03     # fraction: choice, the wheel loop settles 3 % short of its
                                  # command (rolling friction); odometry sees it
   wheel_acceleration_limit: 4.0  # m/s^2: choice, above the controller's 1.7 (motor torque)

@@ -20,9 +20,9 @@ sim:
   kind: dynamic
   seed: 0
   dt: 0.005              # s: T / 20
-  wheel_lag: 0.02        # s: choice, a velocity loop of ~8 Hz bandwidth (geared DC motors
-                         # under a local velocity loop); above ~0.03 s this controller at
-                         # T = 0.1 s overshoots (README_sim)
+  wheel_lag: 0.05        # s: choice, the wheels' velocity response (~3 Hz): geared DC motors
+                         # under a local velocity loop carrying the 28 kg robot; no source
+                         # gives Pepper's (README: the choice and 0..0.1 s measured)
   wheel_tracking_error: 0.02     # choice: the velocity loop settles 2 % short under rolling
                                  # friction; the wheel encoders see it
   wheel_acceleration_limit: 2.5  # m/s^2: choice, motor torque above the 1.7 m/s^2 Pepper

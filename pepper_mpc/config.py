@@ -112,6 +112,24 @@ class ControllerConfig:
     period: float = _f(0.1, lo=0.001, hi=1.0, unit="s", doc="T, control period")
     solver: Literal["piqp", "daqp"] = "piqp"
     yaw: Literal["fixed", "follow_path"] = "fixed"
+    #: Closed loop plans from the measured positions of b and c and the measured yaw, with
+    #: velocities, accelerations and yaw rate from its own prediction (``position``), or
+    #: from the whole measured state (``full``, the first implementation). Open loop ignores it.
+    feedback: Literal["position", "full"] = "position"
+    wheel_lag_compensation: float = _f(
+        0.0,
+        lo=0.0,
+        hi=1.0,
+        unit="s",
+        doc="feed-forward of a first-order wheel (and yaw) velocity loop: command "
+        "(v + tau a) / (1 - e); tau here (0: off)",
+    )
+    wheel_gain_compensation: float = _f(
+        0.0,
+        lo=0.0,
+        hi=0.5,
+        doc="feed-forward of the wheel loop's steady-state shortfall e in (v + tau a) / (1 - e)",
+    )
 
 
 @dataclass(frozen=True)
@@ -122,6 +140,11 @@ class LimitsConfig:
     base_acceleration: float = _f(1.7, lo=0.0, lo_open=True, hi=1000.0, unit="m/s^2")
     yaw_rate: float = _f(2.0, lo=0.0, lo_open=True, hi=100.0, unit="rad/s")
     yaw_acceleration: float = _f(4.0, lo=0.0, lo_open=True, hi=1000.0, unit="rad/s^2")
+    #: ``box``: |a_x|, |a_y| <= base_acceleration (the paper, eq 33: 2.4 m/s^2 on diagonals);
+    #: ``polygon``: the acceleration vector in a regular polygon inscribed in the circle of
+    #: radius base_acceleration (``acceleration_sides`` linear rows per sample).
+    acceleration_shape: Literal["box", "polygon"] = "box"
+    acceleration_sides: int = _f(8, lo=3, hi=64, doc="sides of the polygon acceleration bound")
 
 
 @dataclass(frozen=True)
@@ -136,7 +159,7 @@ class SimConfig:
     seed: int = _f(0, lo=0, hi=2**32 - 1, doc="seed of every random draw of the plant")
     dt: float = _f(0.005, lo=1e-4, hi=0.05, unit="s", doc="internal step of the dynamic plant")
     wheel_lag: float = _f(
-        0.02, lo=0.0, hi=2.0, unit="s", doc="time constant of the wheel velocity loop (0: none)"
+        0.05, lo=0.0, hi=2.0, unit="s", doc="time constant of the wheel velocity loop (0: none)"
     )
     wheel_tracking_error: float = _f(
         0.03,

@@ -116,6 +116,13 @@ def _is_finite(state: RobotState) -> bool:
     return np.count_nonzero(base) == base.size and np.count_nonzero(body) == body.size
 
 
+def _positions_from(measured: RobotState, predicted: RobotState) -> RobotState:
+    """``predicted`` with the positions of b and c and the yaw of ``measured``."""
+    base, body = predicted.base.copy(), predicted.body.copy()
+    base[0], body[0] = measured.base[0], measured.body[0]
+    return RobotState(base=base, body=body, yaw=measured.yaw, yaw_rate=predicted.yaw_rate)
+
+
 class _SoftQP:
     """The always-feasible fallback QP: ``lo <= V x - s <= hi`` with slack cost rho/2 |s|^2."""
 
@@ -230,14 +237,29 @@ class Controller:
         self.restore(previous.memory())
 
     def _planning_state(self, measured: RobotState) -> tuple[RobotState, bool]:
-        """The state to plan from, and whether it is usable (finite)."""
-        open_loop = self.config.controller.loop == "open"
-        state = self._predicted if (open_loop and self._predicted is not None) else measured
+        """The state to plan from, and whether it is usable (finite).
+
+        Open loop: the prediction (the measurement at the first period). Closed loop,
+        ``feedback: full``: the measurement. Closed loop, ``feedback: position``: the
+        measured positions of b and c and the measured yaw, with the velocities,
+        accelerations and yaw rate of the prediction (the measurement at the first period).
+        Positions are what wheel odometry and joint encoders give; planning from the
+        measured rates instead restarts every period's velocity profile from the lagging,
+        short wheel velocity (README, "Feedback").
+        """
+        ctrl = self.config.controller
+        predicted = self._predicted if ctrl.loop == "open" or ctrl.feedback == "position" else None
+        if predicted is None:
+            state = measured
+        elif ctrl.loop == "open":
+            state = predicted
+        else:
+            state = _positions_from(measured, predicted)
         if not _is_finite(state):
             if self._last_finite is None:
                 return RobotState.at_rest(np.zeros(2)), False
             return self._last_finite, False
-        if self.config.controller.model == "one_mass":
+        if ctrl.model == "one_mass":
             # c == b in the 1-mass model: the body is held straight above the base.
             state = state.replace(body=state.base.copy())
         self._last_finite = state
@@ -285,6 +307,8 @@ class Controller:
             body_jerk=body_jerk,
             yaw_rate=state.yaw_rate,
             yaw_acceleration=float(yaw_acc[0]),
+            lag_compensation=cfg.controller.wheel_lag_compensation,
+            gain_compensation=cfg.controller.wheel_gain_compensation,
         )
         # Open loop feeds back its own prediction of the next state. Closed loop only needs
         # it if a retuned open-loop controller takes the run over (continue_from): there it

@@ -36,7 +36,7 @@ from .config import Config
 from .controller import Controller, ControllerMemory, Plan
 from .model import RobotState
 from .reference import Path, ReferenceWindow
-from .sim import PlantState, Push, Simulator, make_simulator
+from .sim import CopExtremes, PlantState, Push, Simulator, make_simulator
 
 
 class Cursor(StrEnum):
@@ -59,6 +59,8 @@ class Period:
         plan: the controller's decision (``plan.command`` is what the plant receives).
         error: ``"ExceptionType: message"`` when the controller raised (the plan is then
             the controller's hold plan), else ``""``.
+        extremes: the CoP's extremes inside the period that ended at this one's start
+            (``Simulator.period_extremes``; None at a restart or on a plant without them).
     """
 
     index: int
@@ -69,6 +71,7 @@ class Period:
     measured: RobotState
     plan: Plan
     error: str = ""
+    extremes: CopExtremes | None = None
 
     @property
     def push_force(self) -> np.ndarray:
@@ -160,8 +163,9 @@ class ClosedLoop:
             error = plan.solver_status
         if self.cursor is Cursor.TIME:
             self.time = self.index * self.config.controller.period
+        extremes = self.simulator.period_extremes() if self.index > 0 else None
         self.current = Period(
-            self.index, self.time, self.distance, reference, truth, measured, plan, error
+            self.index, self.time, self.distance, reference, truth, measured, plan, error, extremes
         )
         return self.current
 

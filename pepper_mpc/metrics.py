@@ -1,9 +1,11 @@
 """Run metrics, accumulated one period at a time (constant memory but for solve times).
 
 * ``tracking_rms``, ``max_tracking_error``: |b - B_ref| over the rows (m);
-* ``max_cop_octagon_ratio``: max over rows of ``geometry.octagon_ratio`` of the CoP relative
-  to the base (1 on D''s boundary);
-* ``min_support_margin``: signed distance (m) from the CoP to D's edges, negative outside;
+* ``max_cop_octagon_ratio``: max of ``geometry.octagon_ratio`` of the CoP relative to the
+  base (1 on D''s boundary), over the rows *and* the plant's intra-period extremes
+  (``Period.extremes``: the dynamic plant's internal steps; the kinematic plant has none);
+* ``min_support_margin``: signed distance (m) from the CoP to D's edges, negative outside,
+  over the same points;
 * ``max_body_offset``: max |c - b| (m);
 * ``qp_failures``: periods whose plan status is a fallback (``controller.FAILURE_STATUSES``);
 * ``solve_us_median``, ``solve_us_p99``: wall time of the QP update and solve (us);
@@ -95,6 +97,10 @@ class MetricsAccumulator:
             plan.solve_time * 1e6,
             truth.fallen,
         )
+        extremes = period.extremes
+        if extremes is not None:  # the CoP inside the period before this one's start
+            self._max_ratio = max(self._max_ratio, extremes.max_octagon_ratio)
+            self._min_margin = min(self._min_margin, extremes.min_support_margin)
 
     def add_values(
         self,

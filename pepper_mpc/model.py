@@ -100,11 +100,19 @@ class Command:
     integrates the jerk exactly, which is the same motion; the dynamic simulator feeds the
     profile to its velocity servos.
 
+    *Feed-forward* (``controller.wheel_lag_compensation`` tau_c, ``wheel_gain_compensation``
+    e_c, both 0 by default): a first-order wheel velocity loop ``w' = ((1 - e) u - w) / tau``
+    follows ``u = (v + tau a) / (1 - e)`` exactly when ``tau = tau_c`` and ``e = e_c`` (then
+    ``w = v`` whenever it starts equal), so the wheels are sent that instead of ``v`` (and the
+    same for the yaw rate). It assumes such a loop; the joints are sent the planned offset
+    velocity unchanged. :meth:`wheel_profile` gives the polynomial sent to the wheels.
+
     Attributes:
         duration: T (s).
         base_start, body_start: (3, 2) states the profile starts from.
         base_jerk, body_jerk: (2,) jerks (m/s^3).
         yaw_rate: yaw rate at tau = 0 (rad/s); yaw_acceleration constant over the period.
+        lag_compensation, gain_compensation: tau_c (s) and e_c of the feed-forward.
     """
 
     duration: float
@@ -114,6 +122,29 @@ class Command:
     body_jerk: np.ndarray
     yaw_rate: float = 0.0
     yaw_acceleration: float = 0.0
+    lag_compensation: float = 0.0
+    gain_compensation: float = 0.0
+
+    @property
+    def compensated(self) -> bool:
+        return self.lag_compensation != 0.0 or self.gain_compensation != 0.0
+
+    def wheel_profile(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The wheel velocity command ``u`` and its first two derivatives at tau = 0, each
+        (2,): ``u = (v + tau_c a) / (1 - e_c)`` with ``v, a`` the planned base velocity and
+        acceleration; ``(v0, a0, j)`` without feed-forward."""
+        s, j = self.base_start, self.base_jerk
+        if not self.compensated:
+            return s[1], s[2], j
+        tc, g = self.lag_compensation, 1.0 / (1.0 - self.gain_compensation)
+        return g * (s[1] + tc * s[2]), g * (s[2] + tc * j), g * j
+
+    def yaw_rate_profile(self) -> tuple[float, float]:
+        """The yaw rate command and its slope at tau = 0 (the same feed-forward)."""
+        if not self.compensated:
+            return self.yaw_rate, self.yaw_acceleration
+        tc, g = self.lag_compensation, 1.0 / (1.0 - self.gain_compensation)
+        return g * (self.yaw_rate + tc * self.yaw_acceleration), g * self.yaw_acceleration
 
     def base_velocity(self, tau: float) -> np.ndarray:
         s = self.base_start

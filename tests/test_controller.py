@@ -61,9 +61,17 @@ def test_open_loop_feeds_back_its_own_prediction() -> None:
     wrong = RobotState.at_rest(np.array([5.0, 5.0]))
     second = ctrl.step(wrong, window())
     np.testing.assert_allclose(second.state.base, first.command.base_end(), atol=1e-12)
+    # Closed loop, feedback position (default): measured positions, predicted rates.
     closed = Controller(Config())
-    closed.step(start, window())
-    np.testing.assert_allclose(closed.step(wrong, window()).state.base, wrong.base)
+    predicted = closed.step(start, window()).command.base_end()
+    planned = closed.step(wrong, window()).state
+    np.testing.assert_array_equal(planned.base[0], wrong.base[0])
+    np.testing.assert_array_equal(planned.body[0], wrong.body[0])
+    np.testing.assert_allclose(planned.base[1:], predicted[1:], atol=1e-12)
+    # Closed loop, feedback full: the whole measured state.
+    full = Controller(with_overrides(Config(), ["controller.feedback=full"]))
+    full.step(start, window())
+    np.testing.assert_allclose(full.step(wrong, window()).state.base, wrong.base)
 
 
 def test_one_mass_moves_body_with_base() -> None:

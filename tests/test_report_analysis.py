@@ -27,9 +27,15 @@ def test_measures_are_the_metrics_per_row(preset, overrides, scenario, duration)
     cfg = pm.with_overrides(pm.resolve_preset(preset), overrides)
     log = pm.simulate(cfg, pm.Scenario.named(scenario), duration)
     m = analysis.measures(log)
-    # Bit for bit: the same functions as MetricsAccumulator.add, on the same floats.
-    assert m.octagon_ratio.max() == log.metrics.max_cop_octagon_ratio
-    assert m.support_margin.min() == log.metrics.min_support_margin
+    # Bit for bit: the same functions as MetricsAccumulator.add, on the same floats. On the
+    # dynamic plant the CoP metrics also cover the plant's internal steps inside each period
+    # (issue 12: Period.extremes), so the rows bound them.
+    if cfg.sim.kind == "kinematic":
+        assert m.octagon_ratio.max() == log.metrics.max_cop_octagon_ratio
+        assert m.support_margin.min() == log.metrics.min_support_margin
+    else:
+        assert m.octagon_ratio.max() <= log.metrics.max_cop_octagon_ratio
+        assert m.support_margin.min() >= log.metrics.min_support_margin
     assert m.tracking_error.max() == log.metrics.max_tracking_error
     assert m.body_offset.max() == log.metrics.max_body_offset
     assert math.sqrt(np.mean(m.tracking_error**2)) == pytest.approx(

@@ -153,10 +153,10 @@ def test_a_velocity_step_reaches_63_percent_in_one_lag_time_constant():
     sim = plant(f"sim.wheel_lag={tau}")
     sim.reset(RobotState.at_rest(np.zeros(2)))
     sim.step(hold(tau, velocity=(0.1, 0.0)))
-    assert sim.measure().base[1, 0] == pytest.approx(0.1 * (1 - math.exp(-1)), abs=1e-12)
+    assert sim.wheel_velocity[0] == pytest.approx(0.1 * (1 - math.exp(-1)), abs=1e-12)
     sim.step(hold(0.1, velocity=(0.1, 0.0)))
     t = tau + 0.1
-    assert sim.measure().base[1, 0] == pytest.approx(0.1 * (1 - math.exp(-t / tau)), abs=1e-12)
+    assert sim.wheel_velocity[0] == pytest.approx(0.1 * (1 - math.exp(-t / tau)), abs=1e-12)
 
 
 def test_the_acceleration_limit_and_the_tracking_error():
@@ -167,22 +167,24 @@ def test_the_acceleration_limit_and_the_tracking_error():
     sim.reset(RobotState.at_rest(np.zeros(2)))
     for t in (0.1, 0.2):
         sim.step(hold(0.1, velocity=(1.0, 0.0)))
-        assert sim.measure().base[1, 0] == pytest.approx(4.0 * t, abs=1e-12)
-    short = plant("sim.wheel_tracking_error=0.03")
+        assert sim.wheel_velocity[0] == pytest.approx(4.0 * t, abs=1e-12)
+    short = plant("sim.wheel_tracking_error=0.03", "sim.wheel_lag=0.02")
     short.reset(RobotState.at_rest(np.zeros(2)))
     run_for(short, 1.0, hold(0.1, velocity=(0.5, 0.0)))
-    assert short.measure().base[1, 0] == pytest.approx(0.97 * 0.5, abs=1e-12)
+    assert short.wheel_velocity[0] == pytest.approx(0.97 * 0.5, abs=1e-12)
 
 
 def test_odometry_drift_over_a_straight_run_equals_slip_times_distance():
     """b' = (1 - s) w, odometry integral of w: odometry - truth = s * odometry distance
-    (exact, 1e-12 m), here s = 0.05 over a 4 s run at 0.5 m/s (with the lag's start)."""
+    (exact, 1e-12 m), here s = 0.05 over a 4 s run at 0.5 m/s (with the lag's start,
+    ``u tau (1 - exp(-t / tau))`` short of ``u t``)."""
     sim = plant("sim.slip=0.05")
     sim.reset(RobotState.at_rest(np.zeros(2)))
     run_for(sim, 4.0, hold(0.1, velocity=(0.5, 0.0)))
     odometry = sim.measure().base[0, 0]
     truth = sim.truth().base[0, 0]
-    assert odometry == pytest.approx(2.0 - 0.5 * 0.02 * (1 - math.exp(-200)), abs=1e-9)
+    tau = Config().sim.wheel_lag
+    assert odometry == pytest.approx(2.0 - 0.5 * tau * (1 - math.exp(-4.0 / tau)), abs=1e-9)
     assert odometry - truth == pytest.approx(0.05 * odometry, abs=1e-12)
 
 
@@ -328,11 +330,11 @@ def run(preset: str, scenario: str, *overrides: str):
 
 
 def test_closed_loop_tracks_while_open_loop_drifts():
-    """sharp_turn on the default dynamic plant (measured: closed 0.098 m, open 0.130 m RMS).
+    """sharp_turn on the default dynamic plant (measured: closed 0.080 m, open 0.140 m RMS).
 
     Closed loop corrects what odometry sees (the wheels' lag and tracking error); neither
     loop can correct the slip, which odometry does not see: with the wheels' tracking error
-    off both loops drift alike (measured 0.073 vs 0.072 m), and the test states it."""
+    and lag off both loops drift alike (measured 0.0653 vs 0.0653 m), and the test states it."""
     closed, opened = run("paper_set1", "sharp_turn"), run("paper_open_loop", "sharp_turn")
     assert not closed.metrics.fell and not opened.metrics.fell
     assert closed.metrics.tracking_rms < opened.metrics.tracking_rms - 0.02
@@ -344,8 +346,9 @@ def test_closed_loop_tracks_while_open_loop_drifts():
         for log in (closed, opened)
     ]
     assert ends[0] < ends[1]
-    closed0 = run("paper_set1", "sharp_turn", "sim.wheel_tracking_error=0")
-    opened0 = run("paper_open_loop", "sharp_turn", "sim.wheel_tracking_error=0")
+    perfect_wheels = ("sim.wheel_tracking_error=0", "sim.wheel_lag=0")
+    closed0 = run("paper_set1", "sharp_turn", *perfect_wheels)
+    opened0 = run("paper_open_loop", "sharp_turn", *perfect_wheels)
     assert abs(closed0.metrics.tracking_rms - opened0.metrics.tracking_rms) < 0.01
 
 

@@ -6,6 +6,7 @@ import importlib.util
 
 from .base import (
     SIMULATORS,
+    CopExtremes,
     PlantState,
     Push,
     Simulator,
@@ -22,6 +23,7 @@ if importlib.util.find_spec("mujoco") is not None:  # optional: offered only whe
 
 __all__ = [
     "SIMULATORS",
+    "CopExtremes",
     "DynamicSimulator",
     "KinematicSimulator",
     "PlantState",

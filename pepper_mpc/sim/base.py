@@ -65,6 +65,20 @@ class PlantState:
     fallen: bool = False
 
 
+@dataclass(frozen=True)
+class CopExtremes:
+    """The CoP's extremes inside the last period (between two period starts), at the
+    plant's internal steps, for the metrics (the CSV samples period starts only).
+
+    Attributes:
+        max_octagon_ratio: largest ``geometry.octagon_ratio`` of the CoP relative to b.
+        min_support_margin: smallest ``geometry.support_margin`` of the CoP to D (m).
+    """
+
+    max_octagon_ratio: float
+    min_support_margin: float
+
+
 class Simulator(ABC):
     """A plant behind the controller."""
 
@@ -87,6 +101,11 @@ class Simulator(ABC):
     @abstractmethod
     def truth(self) -> PlantState:
         """The true state now."""
+
+    def period_extremes(self) -> CopExtremes | None:
+        """The CoP's extremes inside the last period, or None (not computed by this plant,
+        or no period since the reset)."""
+        return None
 
     def add_push(self, push: Push) -> None:
         """Schedule a push (start time relative to the last reset)."""

@@ -29,10 +29,14 @@ inradius of the support triangle D, ``g`` gravity. Horizontal vectors are world 
    stays bounded and the noise does not depend on ``dt``. The base's true acceleration is
    ``b'' = (1 - s) w' + n'``.
 
-3. Odometry. The controller's base state is the wheels': position ``integral of w``,
-   velocity ``w``, acceleration ``w'``; it does not see the slip: over a straight run the
-   odometry overestimates the distance by ``s`` times the odometry distance. The yaw is
-   the odometry yaw (equal to the true yaw: no rotational slip is modelled).
+3. Sensors. The controller reads positions: the base's is the wheels' odometry
+   ``integral of w``, which does not see the slip (over a straight run it overestimates the
+   distance by ``s`` times the odometry distance); the body's is that plus the encoders'
+   offset (item 4); the yaw is the odometry yaw (equal to the true yaw: no rotational slip
+   is modelled). Velocities and accelerations are *derived* from those readings as a
+   controller that reads them once a period can: backward differences over the period of
+   the positions, then of those velocities (at a reset, the reset state's rates). The true
+   wheel velocity is :attr:`DynamicSimulator.wheel_velocity`.
 
 4. Upper-body servo (``body_stiffness`` k, ``body_damping`` d, ``body_force_limit``
    F_max). The joints are velocity-controlled: their reference offset ``o_ref``
@@ -123,9 +127,9 @@ from enum import StrEnum
 import numpy as np
 
 from ..config import Config
-from ..geometry import EDGE_ANGLES, triangle_edge_normals
+from ..geometry import EDGE_ANGLES, octagon_ratio, support_margin, triangle_edge_normals
 from ..model import Command, RobotState
-from .base import PlantState, Simulator
+from .base import CopExtremes, PlantState, Simulator
 
 # Indices of the augmented state (one column per horizontal axis, a third for the yaw).
 W, WH, B, OD, O, OV, R, U0, U1, U2, Q0, Q1, Q2, N0, N1, F = range(16)  # noqa: E741
@@ -371,6 +375,37 @@ class DynamicSimulator(Simulator):
         self._servo_modes = [ServoMode.RIGID if p.rigid else ServoMode.SPRING] * 2
         self._encoder = self._draw(p.encoder_noise)
         self._acc_cache = None
+        # Sensor rates at the reset: the reset state's (a robot started at rest knows it).
+        self._measured = RobotState(
+            base=np.array(state.base, dtype=float),
+            body=np.array(state.body, dtype=float),
+            yaw=float(state.yaw),
+            yaw_rate=float(state.yaw_rate),
+        )
+        self._read_sensors(0.0)
+        self._extremes: CopExtremes | None = None
+
+    @property
+    def wheel_velocity(self) -> np.ndarray:
+        """The wheels' velocity ``w`` (2,) now (what the wheel loop does; before slip)."""
+        return self.z[W].copy()
+
+    def period_extremes(self) -> CopExtremes | None:
+        """The CoP's extremes at the internal steps' starts of the last period (while not
+        fallen), relative to the untilted base."""
+        return self._extremes
+
+    def _note_cop(self, rel: np.ndarray, yaw: np.ndarray) -> None:
+        """Fold CoP points relative to b (k, 2) at headings (k,) into the period's extremes."""
+        if len(rel) == 0:
+            return
+        ratio = float(octagon_ratio(rel, self.p.r).max())
+        margin = float(support_margin(rel, np.zeros(2), yaw, self.p.r).min())
+        old = self._extremes
+        if old is not None:
+            ratio = max(ratio, old.max_octagon_ratio)
+            margin = min(margin, old.min_support_margin)
+        self._extremes = CopExtremes(ratio, margin)
 
     def add_push(self, push) -> None:
         super().add_push(push)
@@ -385,11 +420,12 @@ class DynamicSimulator(Simulator):
         disc = self._discretisation(n, T / n)
         z, zy = self.z, self.zy
         # The command's polynomials: base velocity u, offset velocity q, yaw rate.
-        z[U0], z[U1], z[U2] = command.base_start[1], command.base_start[2], command.base_jerk
+        z[U0], z[U1], z[U2] = command.wheel_profile()
         z[Q0] = command.body_start[1] - command.base_start[1]
         z[Q1] = command.body_start[2] - command.base_start[2]
         z[Q2] = command.body_jerk - command.base_jerk
-        zy[U0], zy[U1], zy[U2] = command.yaw_rate, command.yaw_acceleration, 0.0
+        zy[U0], zy[U1] = command.yaw_rate_profile()
+        zy[U2] = 0.0
         # The ground-noise ramp to the next knot.
         knot = self._draw(p.slip_noise)
         z[N1] = (knot - z[N0]) / T
@@ -397,6 +433,7 @@ class DynamicSimulator(Simulator):
             z[O], z[OV] = z[R], z[Q0]
         times = self.time + disc.h * np.arange(n)
         pushes = self._push_samples(times)
+        self._extremes = None
         if self.fallen:
             for i in range(n):
                 self._fall_step(disc.h, pushes[i])
@@ -409,19 +446,38 @@ class DynamicSimulator(Simulator):
         z[N0], z[N1] = (0.0, 0.0) if self.fallen else (knot, 0.0)
         self._encoder = self._draw(p.encoder_noise)
         self._acc_cache = None
+        self._read_sensors(T)
 
     def measure(self) -> RobotState:
-        """Odometry (base: integral of w, w, w'), encoders (body: odometry base plus the
-        offset with its noise; offset rates exact) and the odometry yaw."""
+        """What the sensors give: positions from odometry (base: integral of w; yaw) and the
+        joint encoders (body: odometry base plus the offset with its noise). Velocities and
+        accelerations are derived from those readings as a controller reading positions
+        once a period can derive them: backward differences over the last period of the
+        positions (velocity) and of those velocities (acceleration); at a reset, the reset
+        state's. They lag the true rates by about half a period and a period."""
+        return self._measured
+
+    def _read_sensors(self, duration: float) -> None:
+        """Take this instant's sensor readings (after a reset: duration 0, rates given)."""
         z, zy = self.z, self.zy
-        wheel_acc, _, body_acc = self._accelerations()
+        base_pos = z[OD].copy()
+        body_pos = z[OD] + z[O] + self._encoder
+        yaw = float(zy[OD])
+        previous = self._measured
         base = np.empty((3, 2))
         body = np.empty((3, 2))
-        base[0], base[1], base[2] = z[OD], z[W], wheel_acc
-        body[0] = z[OD] + z[O] + self._encoder
-        body[1] = z[W] + z[OV]
-        body[2] = wheel_acc + body_acc
-        return RobotState(base=base, body=body, yaw=float(zy[OD]), yaw_rate=float(zy[W]))
+        base[0], body[0] = base_pos, body_pos
+        if duration > 0.0:
+            inv = 1.0 / duration
+            base[1] = (base_pos - previous.base[0]) * inv
+            body[1] = (body_pos - previous.body[0]) * inv
+            base[2] = (base[1] - previous.base[1]) * inv
+            body[2] = (body[1] - previous.body[1]) * inv
+            rate = (yaw - previous.yaw) * inv
+        else:
+            base[1:], body[1:] = previous.base[1:], previous.body[1:]
+            rate = previous.yaw_rate
+        self._measured = RobotState(base=base, body=body, yaw=yaw, yaw_rate=rate)
 
     def truth(self) -> PlantState:
         """The true state; positions tilted (horizontal projections) while the robot tips."""
@@ -505,6 +561,7 @@ class DynamicSimulator(Simulator):
         cos, sin = np.cos(angles), np.sin(angles)
         cop_rel = Y[rows["cop_rel"]]
         margins = cos * cop_rel[:, :1] + sin * cop_rel[:, 1:] - p.r  # (n, 3)
+        self._note_cop(cop_rel[:first], yaw[:first])
         if self.tilt_edge >= 0 or bool((margins[:first] > 0.0).any()):
             fell_at = self._tilt_along(disc, Y, pushes, margins, cos, sin, first)
             if fell_at is not None:  # fallen inside the period: freeze from there
@@ -642,6 +699,7 @@ class DynamicSimulator(Simulator):
             self._modes(disc, pushes[i])
             start = self._forcing(disc, pushes[i])
             yaw = float(self.zy[B])
+            self._note_cop(start[3:4], np.array([yaw]))
             normals = triangle_edge_normals(yaw)
             if self.tilt_edge < 0:
                 margins = normals @ start[3] - p.r
