@@ -339,6 +339,10 @@ class Lane:
         self.truth: PlantState = self.simulator.truth()
         self.ref = self.window(path)
         measured = self.simulator.measure()
+        if replace and hasattr(self, "_before_plan"):
+            # Re-plan the period from the loop state it was first planned from (the
+            # prediction must not advance twice; issue 12). ClosedLoop does this in the library.
+            self.controller.continue_from(self._before_plan)
         # The controller's loop state before this plan (shallow: step replaces, not mutates).
         self._before_plan = copy.copy(self.controller)
         try:

@@ -50,11 +50,12 @@ def _f(
     lo_open: bool = False,
     unit: str = "",
     doc: str = "",
+    even: bool = False,
 ) -> Any:
-    """A dataclass field with range metadata (``lo``/``hi`` bounds, ``lo_open`` for > lo)."""
-    return field(
-        default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit, "doc": doc}
-    )
+    """A dataclass field with range metadata (``lo``/``hi`` bounds, ``lo_open`` for > lo,
+    ``even`` for an integer that must be even)."""
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit, "doc": doc, "even": even}
+    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -142,9 +143,11 @@ class LimitsConfig:
     yaw_acceleration: float = _f(4.0, lo=0.0, lo_open=True, hi=1000.0, unit="rad/s^2")
     #: ``box``: |a_x|, |a_y| <= base_acceleration (the paper, eq 33: 2.4 m/s^2 on diagonals);
     #: ``polygon``: the acceleration vector in a regular polygon inscribed in the circle of
-    #: radius base_acceleration (``acceleration_sides`` linear rows per sample).
+    #: radius base_acceleration (``acceleration_sides / 2`` double-sided rows per sample).
     acceleration_shape: Literal["box", "polygon"] = "box"
-    acceleration_sides: int = _f(8, lo=3, hi=64, doc="sides of the polygon acceleration bound")
+    acceleration_sides: int = _f(
+        8, lo=4, hi=64, even=True, doc="sides of the polygon acceleration bound (even)"
+    )
 
 
 @dataclass(frozen=True)
@@ -335,6 +338,8 @@ def _coerce_field(fld: dataclasses.Field, hint: Any, value: Any, key: str, sourc
     if hint is int:
         number = _parse_int(value, key, source)
         _check_range(number, meta, key, source, meta.get("unit", ""))
+        if meta.get("even") and number % 2:
+            raise ConfigError(f"must be even, got {number}", key, source)
         return number
     if hint is float:
         number = parse_float(value, key, source)

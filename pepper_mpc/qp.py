@@ -37,6 +37,7 @@ work: one matrix-vector product.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +119,29 @@ def _combine(
     out.A = sa * a.A + sb * b.A
     out.E = sa * a.E + sb * b.E
     return out
+
+
+def _acceleration_rows(
+    base_acc: list[_Affine], lim, xl: VariableLayout, pl: ParameterLayout
+) -> list[tuple[_Affine, float]]:
+    """Rows bounding B'' (eqs 33, 36): ``box`` (the paper) |B''_x|, |B''_y| <= a; ``polygon``
+    the regular polygon of ``acceleration_sides`` (even) sides inscribed in the circle of
+    radius a, as ``sides / 2`` double-sided rows ``|n_i . B''| <= a cos(pi / sides)``, n_i at
+    angles ``2 pi i / sides`` (a vertex at angle pi / sides, on the circle)."""
+    a = lim.base_acceleration
+    if lim.acceleration_shape == "box":
+        return [(base_acc[0], a), (base_acc[1], a)]
+    sides = lim.acceleration_sides
+    rows = []
+    for i in range(sides // 2):
+        angle = 2.0 * math.pi * i / sides
+        rows.append(
+            (
+                _combine(base_acc[0], base_acc[1], math.cos(angle), math.sin(angle), xl, pl),
+                a * math.cos(math.pi / sides),
+            )
+        )
+    return rows
 
 
 class MPCProblem:
@@ -218,14 +242,7 @@ class MPCProblem:
                 *self._rows([(base_vel[0], lim.base_velocity), (base_vel[1], lim.base_velocity)]),
             )
         )
-        groups.append(
-            (
-                "base_acceleration",
-                *self._rows(
-                    [(base_acc[0], lim.base_acceleration), (base_acc[1], lim.base_acceleration)]
-                ),
-            )
-        )
+        groups.append(("base_acceleration", *self._rows(_acceleration_rows(base_acc, lim, xl, pl))))
         if self.two_mass:
             groups.append(
                 (

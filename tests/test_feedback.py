@@ -6,6 +6,7 @@ short cells keep the suite fast."""
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -220,3 +221,37 @@ def test_pushes_are_still_corrected() -> None:
         return float(np.hypot(c["base_x"][-1] - c["ref_x"][-1], c["base_y"][-1] - c["ref_y"][-1]))
 
     assert end_error(pushed) < end_error(calm) + 0.02
+
+
+@pytest.mark.parametrize("sides", [4, 8, 16])
+def test_polygon_acceleration_bound_inscribed_in_the_circle(sides) -> None:
+    """limits.acceleration_shape: polygon keeps |B''| <= a (a regular polygon inscribed in
+    the circle of radius a: sides / 2 double-sided rows n_i . B'' <= a cos(pi / sides)); the
+    paper's box lets a diagonal run accelerate at a sqrt(2). Kinematic plant, so the
+    logged accelerations are the planned ones (hand values 1e-6)."""
+    a = 1.7
+    diagonal = Scenario("diagonal", Path([[0.0, 0.0], [3.0, 3.0]], 1.4), 4.0)
+    norms = {}
+    for shape in ("box", "polygon"):
+        cfg = with_overrides(
+            pm.resolve_preset("default"),
+            [f"limits.acceleration_shape={shape}", f"limits.acceleration_sides={sides}"],
+        )
+        problem = pm.Controller(cfg).problem
+        rows = problem.row_groups["base_acceleration"]
+        per_sample = 2 if shape == "box" else sides // 2
+        assert rows.stop - rows.start == per_sample * cfg.controller.horizon
+        c = pm.simulate(cfg, diagonal).columns
+        norms[shape] = float(np.hypot(c["base_ax"], c["base_ay"]).max())
+    assert norms["box"] == pytest.approx(a * math.sqrt(2.0), abs=1e-6)
+    assert norms["polygon"] <= a + 1e-6
+    # Normals at 2 pi i / sides, vertices half-way between: 45 degrees is a vertex (|B''| =
+    # a) when sides = 4 mod 8, a normal (a cos(pi / sides)) when sides = 0 mod 8.
+    on_vertex = sides % 8 == 4
+    expected = a if on_vertex else a * math.cos(math.pi / sides)
+    assert norms["polygon"] == pytest.approx(expected, abs=1e-6)
+
+
+def test_acceleration_sides_must_be_even() -> None:
+    with pytest.raises(pm.ConfigError, match="must be even"):
+        pm.load_config_text("limits:\n  acceleration_sides: 7\n")
