@@ -257,7 +257,7 @@ def test_real_falls_are_infeasible(capsys, tmp_path):
     code, stdout, _ = tune(
         capsys, "--preset", "default", "--set", "controller.solver=daqp", "sim.kind=dynamic",
         "--scenario", "sharp_turn", "--duration", "3", "--objectives", "tracking_rms",
-        "--params", "robot.support_radius", "--range", "robot.support_radius=0.01:0.09",
+        "--params", "robot.support_radius", "--range", "robot.support_radius=0.01:0.05",
         "--trials", "6", "--seed", "2", "--out", str(out), "--json",
     )  # fmt: skip
     assert code == 0
@@ -377,3 +377,12 @@ def postgres(tmp_path):
 
 def test_two_processes_on_one_postgresql_storage(postgres, tmp_path):
     two_workers_one_study(postgres, tmp_path)
+
+
+def test_the_starting_weights_are_the_first_trial(study):
+    """So the front is never worse than where the user started."""
+    first = read_csv(study["out"] / "trials.csv")[0]
+    assert first["number"] == "0"
+    start = {"weights.alpha1": 10.0, "weights.alpha2": 10.0, "weights.alpha3": 1.0,
+             "weights.zeta_f": 0.5}  # fmt: skip
+    assert {k: float(first[k]) for k in start} == start

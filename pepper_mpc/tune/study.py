@@ -116,7 +116,8 @@ def check_spec(study: optuna.Study, spec: TuneSpec) -> None:
 
 def create_study(storage, name: str, spec: TuneSpec, base: Evaluation | None) -> optuna.Study:
     """Create (or join, if another process just made it) the study and store the spec (and
-    the starting preset's values, when given)."""
+    the starting preset's values, when given); the starting parameters, when inside their
+    ranges, are enqueued as the first trial."""
     directions = ["maximize" if o.maximize else "minimize" for o in spec.objectives]
     study = optuna.create_study(
         storage=storage, study_name=name, directions=directions, load_if_exists=True
@@ -125,6 +126,10 @@ def create_study(storage, name: str, spec: TuneSpec, base: Evaluation | None) ->
         study.set_user_attr(SPEC_KEY, spec.to_dict())
         if base is not None:
             study.set_user_attr(BASE_KEY, _evaluation_dict(base))
+        start = spec.base_values()
+        if all(p.low <= start[p.key] <= p.high for p in spec.params):
+            # The starting weights are the first trial: the front is never worse than them.
+            study.enqueue_trial(start, skip_if_exists=True)
     check_spec(study, spec)
     return study
 
