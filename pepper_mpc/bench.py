@@ -52,9 +52,10 @@ from typing import Any
 import numpy as np
 
 from .config import Config, default_config, with_overrides
-from .controller import Controller, PlanStatus
+from .controller import Controller, Plan, PlanStatus
 from .errors import ConfigError
 from .files import atomic_write_text
+from .loop import ClosedLoop, Cursor
 from .model import Command, RobotState
 from .qp import MPCProblem
 from .reference import ReferenceWindow
@@ -258,37 +259,66 @@ def make_variants(config: Config) -> list[Variant]:
 # ----------------------------------------------------------------------------- measuring
 
 
+class _VariantPlanner:
+    """A bench variant as the planner of a :class:`~pepper_mpc.loop.ClosedLoop`: its
+    command wrapped in a Plan, and the times of each step (total wall, build, solve, thread
+    CPU) recorded around the variant's step only. Variants keep no loop state to restore
+    (they run closed loop on the kinematic plant and are never re-planned)."""
+
+    def __init__(self, variant: Variant) -> None:
+        self.variant = variant
+        self.times: list[tuple[float, float, float, float]] = []
+
+    def reset(self) -> None:
+        self.variant.reset()
+
+    def memory(self) -> None:
+        return None
+
+    def restore(self, memory: None) -> None:
+        pass
+
+    def hold(self, measured: RobotState, reference: ReferenceWindow, why: str) -> Plan:
+        raise RuntimeError(f"bench variant {self.variant.key} failed: {why}")
+
+    def step(self, measured: RobotState, reference: ReferenceWindow) -> Plan:
+        clock, cpu = time.perf_counter, time.thread_time
+        cpu_start = cpu()
+        start = clock()
+        command, build, solve = self.variant.step(measured, reference)
+        end = clock()
+        self.times.append((end - start, build, solve, cpu() - cpu_start))
+        empty = np.zeros(0)
+        return Plan(
+            PlanStatus.SOLVED, self.variant.key, 0, end - start, command, measured, empty,
+            empty, empty, None,
+        )  # fmt: skip
+
+
 def closed_loop(
     variant: Variant, config: Config, scenario: Scenario
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One closed-loop run of ``variant`` on the kinematic plant.
+    """One closed-loop run of ``variant`` on the kinematic plant (a ClosedLoop, time cursor).
 
     Returns:
         The base positions (periods, 2) at the start of each period, and the times (s) of
         each period, (periods, 4): total (wall), build, solve, and the total in CPU time of
         this thread (what the period costs when other processes share the cores).
     """
-    T, N = config.controller.period, config.controller.horizon
+    T = config.controller.period
     periods = int(round(scenario.duration / T)) + 1
-    sim = make_simulator(
-        dataclasses.replace(config, sim=dataclasses.replace(config.sim, kind="kinematic"))
+    kinematic = dataclasses.replace(config, sim=dataclasses.replace(config.sim, kind="kinematic"))
+    planner = _VariantPlanner(variant)
+    loop = ClosedLoop(
+        config, scenario.path, Cursor.TIME, controller=planner, simulator=make_simulator(kinematic)
     )
-    sim.reset(RobotState.at_rest(scenario.path.at_distance(0.0)[0]))
-    variant.reset()
     base = np.empty((periods, 2))
-    times = np.empty((periods, 4))
-    clock, cpu = time.perf_counter, time.thread_time
+    period = loop.plan()
     for k in range(periods):
-        window = scenario.path.window(k * T, N, T)
-        state = sim.measure()
-        cpu_start = cpu()
-        start = clock()
-        command, build, solve = variant.step(state, window)
-        end = clock()
-        times[k] = end - start, build, solve, cpu() - cpu_start
-        base[k] = state.base[0]
-        sim.step(command)
-    return base, times
+        base[k] = period.measured.base[0]
+        if k + 1 < periods:
+            period = loop.advance()
+    return base, np.array(planner.times)
 
 
 def _stats(values_s: np.ndarray) -> dict[str, float]:
