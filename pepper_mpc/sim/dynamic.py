@@ -117,6 +117,11 @@ The true positions reported while tilted are the tilted ones (horizontal project
 the rotated masses), so drawings and the CSV show the tilt. Every random draw comes from
 one ``numpy.random.Generator`` seeded from ``sim.seed`` at each reset: a run is
 deterministic for a given seed.
+
+Why one module of ~800 lines (half of it this derivation and the docstrings): the equations
+above, the exact discretisation and the two ways of integrating a period (the one-product
+fast path and internal stepping, which must agree to round-off) share the state layout and
+the mode switching; apart, each half would have to re-state the other's conventions.
 """
 
 from __future__ import annotations
