@@ -10,6 +10,8 @@ weights:
 controller:
   model: two_mass
   loop: closed           # states estimated from wheel and joint sensors (paper, Sec. IV)
+  feedback: position     # plan from the measured positions of b and c, rates from the
+                         # controller's prediction ("wheel and joint position sensors", Sec. IV)
   horizon: 20            # N = 20, T = 0.1 s (paper, Sec. IV)
   period: 0.1
   yaw: fixed
