@@ -117,11 +117,12 @@ def test_a_lifted_wheel_gives_no_traction():
     assert sim.measure().base[1, 0] > 0.5
 
 
-def test_measured_state_agrees_with_truth_when_nothing_slips():
-    cfg = pm.with_overrides(pm.resolve_preset("paper_set1"), QUIET)
+@pytest.mark.parametrize("yaw", ["fixed", "follow_path"])
+def test_measured_state_agrees_with_truth_when_nothing_slips(yaw):
+    cfg = pm.with_overrides(pm.resolve_preset("paper_set1"), [*QUIET, f"controller.yaw={yaw}"])
     sim = MujocoSimulator(cfg)
-    run = pm.runner.Run(cfg, pm.Scenario.named("sharp_turn"), duration=5.0, simulator=sim)
-    worst = np.zeros(5)
+    run = pm.runner.Run(cfg, pm.Scenario.named("sharp_turn"), duration=5.5, simulator=sim)
+    worst = np.zeros(6)
     for _ in run.rows():
         truth, seen = sim.truth(), sim.measure()
         assert not sim.contact_state().slipping.any()
@@ -131,14 +132,16 @@ def test_measured_state_agrees_with_truth_when_nothing_slips():
                 np.abs(seen.base[0] - truth.base[0]).max(),
                 np.abs(seen.base[1] - truth.base[1]).max(),
                 np.abs((seen.body[0] - seen.base[0]) - (truth.body[0] - truth.base[0])).max(),
+                np.abs((seen.body[1] - seen.base[1]) - (truth.body[1] - truth.base[1])).max(),
                 abs(seen.yaw - truth.yaw),
                 np.abs(seen.base[2] - truth.base[2]).max(),
             ],
         )
     # Odometry integrates each MuJoCo step's start velocity, MuJoCo its end velocity (h v =
-    # 1.2 mm at 0.6 m/s); the acceleration is a one-step difference of the wheel speeds.
-    assert worst[0] < 2.5e-3 and worst[1] < 0.01 and worst[2] < 2e-4 and worst[3] < 1e-4
-    assert worst[4] < 0.3
+    # 1.2 mm at 0.6 m/s, h omega = 4 mrad at 2 rad/s); the acceleration is a one-step
+    # difference of the wheel speeds. The body's velocity includes the base's turning.
+    assert worst[0] < 2.5e-3 and worst[1] < 0.01 and worst[2] < 2e-4 and worst[3] < 2e-3
+    assert worst[4] < (5e-3 if yaw == "follow_path" else 1e-4) and worst[5] < 0.3
 
 
 def test_runs_are_deterministic_for_a_seed():

@@ -456,7 +456,9 @@ class MujocoSimulator(Simulator):
         out[:, :3] = local(base_velocity) @ self._rolling.T + (2.0 * r) * rate[:, None]
         dv, da, dj = sc[1] - sb[1], sc[2] - sb[2], command.body_jerk - command.base_jerk
         offset = local(self._offset_ref + dv * t + da * (t * t / 2.0) + dj * (t**3 / 6.0))
+        # The base turns under the offset: d/dt (R^T o) = R^T o' - omega z x (R^T o).
         offset_rate = local(dv + da * t + dj * (t * t / 2.0))
+        offset_rate = offset_rate + rate[:, None] * np.stack([offset[:, 1], -offset[:, 0]], 1)
         size = np.hypot(offset[:, 0], offset[:, 1])
         scale = np.minimum(1.0, MAX_LEAN_FRACTION * L / np.maximum(size, 1e-300))
         x, y = offset[:, 0] * scale, offset[:, 1] * scale
@@ -494,11 +496,26 @@ class MujocoSimulator(Simulator):
         self._hold_controls[3:] = hold + tau_g / self._mj.hip_stiffness
 
     def measure(self) -> RobotState:
+        """Odometry for ``b``; ``c = b + R o`` with ``o`` the encoders' lean in the base frame
+        turned by the odometry's yaw ``R`` (rate ``w``): ``c' - b' = R (o' + w z x o)``,
+        ``c'' - b'' = R (o'' + 2 w z x o' - w^2 o)`` (the yaw acceleration's term neglected)."""
         d = self.data
         offset, jac = self._lean(d.qpos[self._hip_qpos] + self._encoder_noise)
+        rate = jac @ d.qvel[self._hip_dof]
+        w = self._odo_rate
         turn = rotation(self._odo_yaw)
         base = np.array([self._odo_pos, self._odo_vel, self._odo_acc])
-        lean = np.array([offset, jac @ d.qvel[self._hip_dof], self._offset_acc])
+
+        def z_cross(v: np.ndarray) -> np.ndarray:
+            return np.array([-v[1], v[0]])
+
+        lean = np.array(
+            [
+                offset,
+                rate + w * z_cross(offset),
+                self._offset_acc + 2.0 * w * z_cross(rate) - w * w * offset,
+            ]
+        )
         return RobotState(
             base=base, body=base + lean @ turn.T, yaw=self._odo_yaw, yaw_rate=self._odo_rate
         )
