@@ -72,8 +72,12 @@ class CopComparison:
         heights_rms: RMS of ``|eq4 - heights|`` (the arc and vertical accelerations, mm).
         inertia_rms: RMS of ``|heights - full|`` (the bodies' rotational inertia, mm).
         residual_max: max of ``|full - contact|`` (mm): the check that nothing is missing.
-        base_acc_at_max: |b''| (m/s^2) when the difference is largest.
+        base_acc_at_max: |b''| (m/s^2) when the difference with every wheel down is largest
+            (``down_at``, s).
         lean_acc_at_max: |o''| (m/s^2) of the body offset then.
+        down_rms, down_max: the same over the periods with every wheel on the floor at
+            every MuJoCo step of the period before (mm); ``lifted_periods`` the others
+            (there eq 4's CoP leaves D while the contact CoP stays on its edge: the tipping).
         spin_estimate_at_max: ``I_c |o''| / (L M g)`` (mm): the CoP shift of the upper
             body's own rotational inertia ``I_c`` (about its CoM) as it turns at
             ``theta'' = o'' / L`` while leaning; eq 4 treats the body as a point mass.
@@ -95,6 +99,10 @@ class CopComparison:
     base_acc_at_max: float
     lean_acc_at_max: float
     spin_estimate_at_max: float = math.nan
+    down_rms: float = math.nan
+    down_max: float = math.nan
+    down_at: float = math.nan
+    lifted_periods: int = 0
     summary: RunSummary | None = None
 
 
@@ -112,7 +120,8 @@ def cop_comparison(
     """Run ``preset`` on ``scenario`` (closed as the preset says) on the MuJoCo plant."""
     config = mujoco_config(preset, *overrides)
     sim = _simulator(config)
-    rows: dict[str, list] = {k: [] for k in ("t", "contact", "eq4", "heights", "full", "b", "o")}
+    keys = ("t", "contact", "eq4", "heights", "full", "b", "o", "down")
+    rows: dict[str, list] = {k: [] for k in keys}
     summary = _Summary(config, preset, scenario, "mujoco")
     run = Run(config, Scenario.named(scenario), duration=duration, simulator=sim)
     for row in run.rows():
@@ -125,10 +134,14 @@ def cop_comparison(
         rows["full"].append(state.cop_full)
         rows["b"].append(truth.base[2])
         rows["o"].append(truth.body[2] - truth.base[2])
+        rows["down"].append(not (sim.lifted_in_step.any() or state.lifted.any()))
         summary.add(sim, truth)
     arr = {k: np.array(v) for k, v in rows.items()}
     diff = _norm_mm(arr["eq4"], arr["contact"])
     k = int(np.argmax(diff))
+    down = arr["down"].astype(bool)
+    # What explains the largest difference with every wheel down (else the largest at all).
+    j = int(np.argmax(np.where(down, diff, -1.0))) if down.any() else k
     return CopComparison(
         preset=preset,
         scenario=scenario,
@@ -143,9 +156,13 @@ def cop_comparison(
         heights_rms=_rms(_norm_mm(arr["eq4"], arr["heights"])),
         inertia_rms=_rms(_norm_mm(arr["heights"], arr["full"])),
         residual_max=float(_norm_mm(arr["full"], arr["contact"]).max()),
-        base_acc_at_max=float(np.linalg.norm(arr["b"][k])),
-        lean_acc_at_max=float(np.linalg.norm(arr["o"][k])),
-        spin_estimate_at_max=1e3 * _body_spin_inertia(config) * float(np.linalg.norm(arr["o"][k])),
+        base_acc_at_max=float(np.linalg.norm(arr["b"][j])),
+        lean_acc_at_max=float(np.linalg.norm(arr["o"][j])),
+        down_at=float(arr["t"][j]),
+        down_rms=_rms(diff[down]),
+        down_max=float(diff[down].max()) if down.any() else math.nan,
+        lifted_periods=int((~down).sum()),
+        spin_estimate_at_max=1e3 * _body_spin_inertia(config) * float(np.linalg.norm(arr["o"][j])),
         summary=summary.result(run.metrics.result()),
     )
 
@@ -443,13 +460,15 @@ def markdown(result: CrossCheck) -> str:
         "",
     ]
     lines += [
-        "| run | RMS | max | at | arc + vertical acc. (RMS) | rotational inertia (RMS) "
-        "| Newton-Euler residual (max) | b'' at max | o'' at max | I_c o'' / (L M g) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| run | RMS | max | at | wheels down: RMS, max (lifted periods) "
+        "| arc + vertical acc. (RMS) | rotational inertia (RMS) "
+        "| Newton-Euler residual (max) | b'' then | o'' then | I_c o'' / (L M g) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in result.cop:
         lines.append(
             f"| {c.preset}, {c.scenario} | {c.rms:.2f} mm | {c.max:.2f} mm | {c.at:.1f} s "
+            f"| {c.down_rms:.2f} mm, {c.down_max:.2f} mm at {c.down_at:.1f} s ({c.lifted_periods}) "
             f"| {c.heights_rms:.2f} mm | {c.inertia_rms:.2f} mm | {c.residual_max:.3f} mm "
             f"| {c.base_acc_at_max:.2f} m/s^2 | {c.lean_acc_at_max:.2f} m/s^2 "
             f"| {c.spin_estimate_at_max:.2f} mm |"

@@ -136,21 +136,28 @@ def _missing(exp: Experiment, r: Results, key: str, paper: str) -> Claim | None:
 
 def claims_cop(exp: Experiment, r: Results) -> list[Claim]:
     key = "mujoco.cop_eq4"
-    paper = f"eq 4 on the true motion gives the contact CoP within {COP_TOLERANCE * 1e3:.0f} mm"
+    paper = (
+        f"eq 4 on the true motion gives the contact CoP within {COP_TOLERANCE * 1e3:.0f} mm "
+        "while every wheel is down"
+    )
     missing = _missing(exp, r, key, paper)
     if missing:
         return [missing]
     rows: list[cc.CopComparison] = r.computed[exp.key]
     words = "; ".join(
-        f"{c.scenario}: RMS {c.rms:.2f} mm, max {c.max:.2f} mm at {c.at:.1f} s "
-        f"(b'' {c.base_acc_at_max:.2f} m/s^2, o'' {c.lean_acc_at_max:.2f} m/s^2 then: the upper "
-        f"body turning as it leans, I_c o'' / (L M g) = {c.spin_estimate_at_max:.2f} mm); "
+        f"{c.scenario}: with every wheel down RMS {c.down_rms:.2f} mm, max {c.down_max:.2f} mm "
+        f"at {c.down_at:.1f} s "
+        f"({c.lifted_periods} periods with a wheel up excluded: there eq 4 leaves D, the contact "
+        f"CoP cannot; all periods RMS {c.rms:.2f} mm, max {c.max:.2f} mm at {c.at:.1f} s) "
+        f"(b'' {c.base_acc_at_max:.2f} m/s^2, o'' {c.lean_acc_at_max:.2f} m/s^2 at the first: "
+        f"the upper body turning as it leans, I_c o'' / (L M g) = "
+        f"{c.spin_estimate_at_max:.2f} mm); "
         f"the lean's arc and vertical accelerations account for {c.heights_rms:.2f} mm RMS, "
         f"the bodies' rotational inertia for {c.inertia_rms:.2f} mm RMS, Newton-Euler with "
         f"both leaves {c.residual_max:.3f} mm"
         for c in rows
     )
-    holds = all(c.max <= COP_TOLERANCE * 1e3 for c in rows)
+    holds = all(c.down_max <= COP_TOLERANCE * 1e3 for c in rows)
     return [Claim(key, exp.key, paper, holds, words + ".")]
 
 

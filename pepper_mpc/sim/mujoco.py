@@ -66,6 +66,8 @@ Sensors (:meth:`MujocoSimulator.measure`):
   from the step's starting speeds (MuJoCo integrates positions with the step's end velocity:
   a constant offset of ``h v``, about 1 mm at 0.6 m/s, that does not accumulate). The
   acceleration is the change of that velocity over the last MuJoCo step.
+* **Gyro**: the base's yaw rate, noise-free, used only to turn the lean's rates into the
+  world (:meth:`MujocoSimulator.measure`).
 * **Encoders**: the hip angles plus Gaussian noise ``mujoco.encoder_noise`` (rad, drawn once
   per control period from a generator seeded with ``sim.seed``); the body's offset is the
   lean formula of the measured angles, turned by the odometry's yaw.
@@ -497,12 +499,14 @@ class MujocoSimulator(Simulator):
 
     def measure(self) -> RobotState:
         """Odometry for ``b``; ``c = b + R o`` with ``o`` the encoders' lean in the base frame
-        turned by the odometry's yaw ``R`` (rate ``w``): ``c' - b' = R (o' + w z x o)``,
-        ``c'' - b'' = R (o'' + 2 w z x o' - w^2 o)`` (the yaw acceleration's term neglected)."""
+        turned by the odometry's yaw ``R``: ``c' - b' = R (o' + w z x o)``, ``c'' - b'' =
+        R (o'' + 2 w z x o' - w^2 o)`` (the yaw acceleration's term neglected), ``w`` the
+        base gyro's yaw rate (Pepper's base has an IMU; the odometry's rate is wrong exactly
+        when a wheel slips or lifts, and fed back here it made ``high_speed`` fall)."""
         d = self.data
         offset, jac = self._lean(d.qpos[self._hip_qpos] + self._encoder_noise)
         rate = jac @ d.qvel[self._hip_dof]
-        w = self._odo_rate
+        w = self._gyro()
         turn = rotation(self._odo_yaw)
         base = np.array([self._odo_pos, self._odo_vel, self._odo_acc])
 
@@ -519,6 +523,11 @@ class MujocoSimulator(Simulator):
         return RobotState(
             base=base, body=base + lean @ turn.T, yaw=self._odo_yaw, yaw_rate=self._odo_rate
         )
+
+    def _gyro(self) -> float:
+        """The base's yaw rate (rad/s) as its gyro reads it: world z of its angular velocity."""
+        d = self.data
+        return float(d.xmat[self._base].reshape(3, 3)[2] @ d.qvel[3:6])
 
     def truth(self) -> PlantState:
         if self._truth is None:
