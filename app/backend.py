@@ -985,7 +985,7 @@ class Session:
             was_playing = playing
             if playing and now >= deadline:
                 work_start = now
-                self._advance()
+                self._advance(interruptible=True)
                 self._interval = interval
                 self._publish(advanced=True)
                 deadline += interval
@@ -1108,14 +1108,25 @@ class Session:
                 else:
                     self.ghost = None
 
-    def _advance(self) -> None:
-        """One period of the main lane, and of the ghost until it has caught up."""
+    def _advance(self, interruptible: bool = False) -> None:
+        """One period of the main lane, and of the ghost until it has caught up.
+
+        ``interruptible`` (the playing loop): a Pause or a queued command (Reset) stops the
+        ghost's catch-up between two of its periods (it catches up at the next period), so
+        that they act after one period of one lane rather than after the whole catch-up.
+        """
         with self._lanes_lock:  # rows and plans change here; csv() takes the lock too
             self.main.advance(self.path)
             if self.ghost is not None:
                 while self.ghost.t + 1e-9 < self.main.t:
+                    if interruptible and self._interrupted():
+                        break
                     self.ghost.advance(self.path)
             self._rtf.append((time.monotonic(), self.main.t))
+
+    def _interrupted(self) -> bool:
+        with self._lock:
+            return not self._playing or bool(self._pending.commands)
 
     def real_time_factor(self) -> float:
         """Simulated seconds per wall second over the last :data:`RTF_SAMPLES` periods."""

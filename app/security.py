@@ -647,13 +647,20 @@ _CHECKS = {
 
 
 def queued_download_bytes(client: Any) -> int:
-    """Bytes of file downloads queued for ``client`` (a ``viser.ClientHandle``) and not sent."""
+    """Bytes waiting in this process to be sent to ``client`` (a ``viser.ClientHandle``):
+    file parts still in its message buffer, and what its connection could not yet hand to
+    the kernel (a window of messages is written whole, then waits for the client to read)."""
     from viser import _messages as m
 
     buffer = client._websock_connection._state.message_buffer
     with buffer.buffer_lock:
         pending = list(buffer.message_from_id.values())
-    return sum(len(p.content) for p in pending if isinstance(p, m.FileTransferPart))
+    queued = sum(len(p.content) for p in pending if isinstance(p, m.FileTransferPart))
+    live = client._viser_server._websock_server._live_connections.get(client.client_id)
+    transport = getattr(live, "transport", None)
+    if transport is not None:
+        queued += transport.get_write_buffer_size()
+    return queued
 
 
 def send_download(target: Any, filename: str, content: bytes, limits: Limits | None = None):
@@ -664,14 +671,20 @@ def send_download(target: Any, filename: str, content: bytes, limits: Limits | N
         RefusedError: the client has too much waiting.
     """
     limits = limits or Limits()
-    if hasattr(target, "_websock_connection") and hasattr(target, "client_id"):
+    if not (hasattr(target, "_websock_connection") and hasattr(target, "client_id")):
+        target.send_file_download(filename, content, save_immediately=True)  # every page
+        return
+    with _DOWNLOAD_LOCK:  # callbacks run in a pool: check and queue as one step
         queued = queued_download_bytes(target)
         if queued + len(content) > limits.max_queued_download_bytes:
             raise RefusedError(
                 f"download refused: {queued} bytes of earlier downloads are still waiting "
                 "to be sent to this page"
             )
-    target.send_file_download(filename, content, save_immediately=True)
+        target.send_file_download(filename, content, save_immediately=True)
+
+
+_DOWNLOAD_LOCK = threading.Lock()
 
 
 # ----------------------------------------------------------------------------- text

@@ -482,13 +482,22 @@ def test_uploads_are_bounded_as_their_parts_arrive(dash, client) -> None:
     _figure("uploads", f"held {held} bytes after 10 MB of parts; in flight {len(states)} of 5")
 
 
-def test_a_client_that_never_reads_has_a_bounded_download_queue(dash) -> None:
-    """300 presses of Download run CSV by a page that reads nothing grew memory linearly."""
-    dash.session.set_sim_speed(8.0)
-    dash.session.play()
-    assert _wait(lambda: dash.session.snapshot().time > 30.0, timeout=60.0)
-    dash.session.pause()
-    csv_bytes = len(dash.session.csv().encode())
+def test_a_client_that_never_reads_has_a_bounded_download_queue(dash, monkeypatch) -> None:
+    """300 presses of Download run CSV by a page that reads nothing grew memory linearly
+    (111 MB). Here each CSV is 400 kB (120 MB in all). (The raw client, in this process,
+    still buffers the frames it received before it stopped reading.)"""
+    csv = "t,x\n" + "0.0,1.0\n" * 50_000
+    monkeypatch.setattr(dash.session, "csv", lambda ghost=False: csv)
+    said: list[str] = []
+    say = dash.panel.say
+    monkeypatch.setattr(
+        dash.panel, "say", lambda text, error=False, event=None: (said.append(text), say(text))
+    )
+    seen: list[int] = []  # what each press found queued
+    measure = security.queued_download_bytes
+    monkeypatch.setattr(
+        security, "queued_download_bytes", lambda c: seen.append(measure(c)) or seen[-1]
+    )
     button = next(
         h
         for h in dash.server.gui._gui_input_handle_from_uuid.values()
@@ -498,18 +507,22 @@ def test_a_client_that_never_reads_has_a_bounded_download_queue(dash) -> None:
     try:
         assert _wait(lambda: len(dash.server.get_clients()) >= 1)
         handle = next(iter(dash.server.get_clients().values()))
+        queued = []
         for _ in range(6):
             lazy.send(*[_gui_update(button, {"value": True}) for _ in range(50)])
-            time.sleep(0.3)
-        time.sleep(1.0)
-        queued = security.queued_download_bytes(handle)
+            time.sleep(0.5)
+            queued.append(measure(handle))
     finally:
         lazy.close()
     limit = security.Limits().max_queued_download_bytes
-    assert queued <= limit
+    refused = sum("download refused" in text for text in said)
+    assert max(queued + seen) <= limit + len(csv)
+    assert refused > 0
     _figure(
         "download_queue",
-        f"300 presses x {csv_bytes} bytes: {queued} bytes queued (limit {limit})",
+        f"300 presses x {len(csv)} bytes by a page that reads nothing: at most "
+        f"{max(queued + seen)} bytes queued in the server (limit {limit}), {refused} of "
+        f"{len(seen)} downloads refused",
     )
 
 
