@@ -364,22 +364,20 @@ def test_report_refuses_an_out_path_that_is_a_file(tmp_path, capsys) -> None:
 def test_feedback_verdicts_match_the_runs(quick) -> None:
     runs = quick[1]["runs"]
     lags = feedback.LAGS_QUICK
+
+    def metrics(variant: str, lag: float) -> dict:
+        return runs[f"feedback_{variant}_lag{lag * 1000:03.0f}ms"]["metrics"]
+
     for v in feedback.VARIANTS[1:]:
-        rms = {
-            name: [runs[f"feedback_{name}_lag{lag * 1000:03.0f}ms"]["metrics"] for lag in lags]
-            for name in ("open", v.key)
-        }
-        pairs = zip(rms[v.key], rms["open"], strict=True)
+        pairs = [(metrics(v.key, lag), metrics("open", lag)) for lag in lags]
         wins = all(c["tracking_rms"] < o["tracking_rms"] for c, o in pairs)
         assert verdict(quick[1], f"feedback.{v.key}_beats_open") is wins
-    first = feedback.VARIANTS[1].key
-    balanced = all(
-        not runs[f"feedback_{first}_lag{lag * 1000:03.0f}ms"]["metrics"]["fell"]
-        and runs[f"feedback_{first}_lag{lag * 1000:03.0f}ms"]["metrics"]["min_support_margin"]
-        >= runs[f"feedback_open_lag{lag * 1000:03.0f}ms"]["metrics"]["min_support_margin"] - 5e-3
-        for lag in lags
-    )
-    assert verdict(quick[1], "feedback.balance") is balanced
+        balanced = all(
+            not c["fell"] and c["min_support_margin"] >= o["min_support_margin"] - 5e-3
+            for c, o in pairs
+        )
+        assert verdict(quick[1], f"feedback.{v.key}_balance") is balanced
     # The grid is the plant's wheel lag on the dynamic plant, open loop as the preset says.
     spec = quick[1]["runs"][f"feedback_open_lag{lags[-1] * 1000:03.0f}ms"]
     assert spec["plant"] == "dynamic" and f"sim.wheel_lag={lags[-1]:g}" in spec["overrides"]
+    assert "controller.loop=open" in spec["overrides"]

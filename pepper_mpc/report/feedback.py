@@ -4,8 +4,9 @@ one path across wheel lags, on the dynamic plant.
 The paper's Section IV: closed loop corrects the drift that open loop suffers (Fig. 8). A
 wheel velocity loop that lags makes that harder; this section runs the same controller on
 ``sharp_turn`` for each wheel lag of :data:`LAGS` in open loop and in each closed-loop
-variant of :data:`VARIANTS`, and checks, per variant, that closed loop tracks better than
-open loop at every lag, and that it does not pay for it in balance.
+variant of :data:`VARIANTS` (issue 12's feedback designs), and checks, per variant, that
+closed loop tracks better than open loop at every lag, and that it does not pay for it in
+balance.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 
+from ..config import SimConfig
 from .analysis import measures
 from .claims import fmt_m
 from .figures import COLORS, figure_class, save_png, unavailable
@@ -46,11 +48,31 @@ class Variant:
     color: str
 
 
-#: Open loop, the reference of every comparison (first), then the closed-loop variants.
+#: Open loop, the reference of every comparison (first), then the closed-loop variants, the
+#: default (position feedback) first. The feed-forward's constants are the default plant's
+#: (``SimConfig``'s wheel lag and shortfall), not each run's: the grid's other lags test it
+#: against a plant it was not tuned for.
 OPEN = Variant("open", "open loop", (Setting("controller.loop", "open"),), "tab:red")
+POSITION = Setting("controller.feedback", "position")
 VARIANTS = (
     OPEN,
-    Variant("closed", "closed loop (measured state)", (), "tab:blue"),
+    Variant("position", "closed loop, position feedback", (POSITION,), "tab:blue"),
+    Variant(
+        "full",
+        "closed loop, full feedback (measured state)",
+        (Setting("controller.feedback", "full"),),
+        "tab:orange",
+    ),
+    Variant(
+        "feedforward",
+        "closed loop, position feedback + wheel feed-forward",
+        (
+            POSITION,
+            Setting("controller.wheel_lag_compensation", SimConfig().wheel_lag),
+            Setting("controller.wheel_gain_compensation", SimConfig().wheel_tracking_error),
+        ),
+        "tab:green",
+    ),
 )
 
 
@@ -96,72 +118,57 @@ def experiment(quick: bool = False) -> Experiment:
 
 
 def claims_feedback(grid: LagGrid, exp: Experiment, r: Results) -> list[Claim]:
-    """Per closed-loop variant: better tracking than open loop at every lag; and the
-    balance of the first closed-loop variant (the default) against open loop."""
+    """Per closed-loop variant: better tracking than open loop at every lag, and no worse
+    balance (never falls, CoP margin to D within :data:`MARGIN_SLACK` of open loop's)."""
     out = []
-    closed = [v for v in grid.variants if v is not OPEN]
-    for v in closed:
-        key = f"feedback.{v.key}_beats_open"
-        paper = f"{v.label} tracks better than open loop at every wheel lag"
+    for v in (v for v in grid.variants if v is not OPEN):
         keys = [grid.key(w, lag) for w in (OPEN, v) for lag in grid.lags]
         gone = r.gone(keys)
+        paper_track = f"{v.label} tracks better than open loop at every wheel lag"
+        paper_balance = (
+            f"expected of feedback, not stated by the paper: {v.label} never falls and keeps "
+            f"its CoP margin to D within {fmt_m(MARGIN_SLACK)} of open loop's at every lag"
+        )
         if gone:
-            out.append(Claim(key, exp.key, paper, None, gone))
+            out.append(Claim(f"feedback.{v.key}_beats_open", exp.key, paper_track, None, gone))
+            out.append(Claim(f"feedback.{v.key}_balance", exp.key, paper_balance, None, gone))
             continue
-        pairs = [
-            (
-                lag,
-                r.logs[grid.key(v, lag)].metrics.tracking_rms,
-                r.logs[grid.key(OPEN, lag)].metrics.tracking_rms,
-            )
+        rows = [
+            (lag, r.logs[grid.key(v, lag)].metrics, r.logs[grid.key(OPEN, lag)].metrics)
             for lag in grid.lags
         ]
-        lost = [lag for lag, mine, theirs in pairs if not mine < theirs]
-        words = "; ".join(f"{lag:g} s: {a:.3f} m / {b:.3f} m" for lag, a, b in pairs)
+        lost = [lag for lag, m, o in rows if not m.tracking_rms < o.tracking_rms]
+        words = "; ".join(
+            f"{lag:g} s: {m.tracking_rms:.3f} m / {o.tracking_rms:.3f} m" for lag, m, o in rows
+        )
         out.append(
             Claim(
-                key,
+                f"feedback.{v.key}_beats_open",
                 exp.key,
-                paper,
+                paper_track,
                 not lost,
                 f"tracking RMS closed / open by wheel lag: {words}"
                 + (f"; open loop wins at {', '.join(f'{x:g} s' for x in lost)}." if lost else "."),
             )
         )
-    if closed:
-        v = closed[0]
-        key = "feedback.balance"
-        paper = (
-            f"expected of feedback, not stated by the paper: {v.label} never falls and keeps "
-            f"its CoP margin to D within {fmt_m(MARGIN_SLACK)} of open loop's at every lag"
+        holds = all(
+            not m.fell and m.min_support_margin >= o.min_support_margin - MARGIN_SLACK
+            for _, m, o in rows
         )
-        keys = [grid.key(w, lag) for w in (OPEN, v) for lag in grid.lags]
-        gone = r.gone(keys)
-        if gone:
-            out.append(Claim(key, exp.key, paper, None, gone))
-        else:
-            rows = [
-                (lag, r.logs[grid.key(v, lag)].metrics, r.logs[grid.key(OPEN, lag)].metrics)
-                for lag in grid.lags
-            ]
-            holds = all(
-                not m.fell and m.min_support_margin >= o.min_support_margin - MARGIN_SLACK
-                for _, m, o in rows
+        words = "; ".join(
+            f"{lag:g} s: {fmt_m(m.min_support_margin)} / {fmt_m(o.min_support_margin)}"
+            + (" (closed loop fell)" if m.fell else "")
+            for lag, m, o in rows
+        )
+        out.append(
+            Claim(
+                f"feedback.{v.key}_balance",
+                exp.key,
+                paper_balance,
+                holds,
+                f"smallest CoP margin to D, closed / open, by wheel lag: {words}.",
             )
-            words = "; ".join(
-                f"{lag:g} s: {fmt_m(m.min_support_margin)} / {fmt_m(o.min_support_margin)}"
-                + (" (closed loop fell)" if m.fell else "")
-                for lag, m, o in rows
-            )
-            out.append(
-                Claim(
-                    key,
-                    exp.key,
-                    paper,
-                    holds,
-                    f"smallest CoP margin to D, closed / open, by wheel lag: {words}.",
-                )
-            )
+        )
     return out
 
 
