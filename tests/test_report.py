@@ -381,3 +381,13 @@ def test_feedback_verdicts_match_the_runs(quick) -> None:
     spec = quick[1]["runs"][f"feedback_open_lag{lags[-1] * 1000:03.0f}ms"]
     assert spec["plant"] == "dynamic" and f"sim.wheel_lag={lags[-1]:g}" in spec["overrides"]
     assert "controller.loop=open" in spec["overrides"]
+
+
+def test_feedback_variants_are_the_library_grids() -> None:
+    """The report's typed variants give the configurations of pepper_mpc.feedback's."""
+    from pepper_mpc import feedback as library
+
+    base = pm.resolve_preset("paper_set1")
+    for v in feedback.VARIANTS:
+        spec = feedback.LagGrid((v,), (0.02,), None).runs()[0]
+        assert spec.config == library.variant_config(base, v.key, 0.02), v.key

@@ -64,7 +64,7 @@ VARIANTS = (
         "tab:orange",
     ),
     Variant(
-        "feedforward",
+        "position_ff",
         "closed loop, position feedback + wheel feed-forward",
         (
             POSITION,
