@@ -2,10 +2,12 @@
 
 The per-row CoP octagon ratio, margin to D, tracking error and body offset
 (:func:`measures`) are computed by the functions :class:`~pepper_mpc.metrics.MetricsAccumulator`
-itself uses, one row at a time, so the whole-run metrics are their extremes to the bit
-(``tests/test_report_analysis.py`` checks it); nothing here is a second definition of a
-metric. The rest are the report's own measures: where a path turns, how a run takes that
-turn, the curves of a path, the backward start, the jerk, a push's effect.
+itself uses, one row at a time (rows are period starts, the CSV's contract), so the
+whole-run metrics are their extremes to the bit; on the dynamic plant the CoP metrics also
+cover the plant's intra-period extremes (``Period.extremes``, not in the rows), which the
+rows' values bound (``tests/test_report_analysis.py`` checks both). Nothing here is a second
+definition of a metric. The rest are the report's own measures: where a path turns, how a
+run takes that turn, the curves of a path, the backward start, the jerk, a push's effect.
 """
 
 from __future__ import annotations

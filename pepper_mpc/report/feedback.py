@@ -108,7 +108,8 @@ def experiment(quick: bool = False) -> Experiment:
     return Experiment(
         "feedback",
         "Feedback",
-        "open loop against closed loop across wheel lags (dynamic plant, sharp_turn)",
+        "open loop against closed loop's feedback designs across wheel lags (dynamic plant, "
+        "sharp_turn)",
         "closed loop corrects the drift that open loop suffers (Sec. IV, Fig. 8)",
         grid.runs(),
         "feedback.png",
@@ -218,7 +219,8 @@ def figure_feedback(grid: LagGrid, exp: Experiment, r: Results, path: FilePath) 
     else:
         unavailable(a3, f"no run at wheel lag {LAG_SHOWN:g} s")
     a1.set_xlabel("wheel lag sim.wheel_lag (s)")
-    a1.set_ylabel("tracking RMS (mm)")
+    a1.set_yscale("log")
+    a1.set_ylabel("tracking RMS (mm, log scale)")
     a1.set_title("tracking error against wheel lag", fontsize=9)
     a2.set_xlabel("wheel lag sim.wheel_lag (s)")
     a2.set_ylabel("min CoP margin to D (mm)")
@@ -230,8 +232,8 @@ def figure_feedback(grid: LagGrid, exp: Experiment, r: Results, path: FilePath) 
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(
-        "Feedback on the dynamic plant: open loop against closed loop across wheel lags "
-        "(paper_set1, sharp_turn)",
+        "Feedback on the dynamic plant: open loop against closed loop's feedback designs "
+        "across wheel lags (paper_set1, sharp_turn)",
         fontsize=12,
     )
     save_png(fig, path)
