@@ -34,6 +34,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from .blas import single_blas_thread
 from .config import Config
 from .model import Command, RobotState, integrate
 from .qp import MPCProblem
@@ -157,6 +158,7 @@ class Controller:
             ``Plan.solve_time`` minus it is the shortcut check and the solve.
     """
 
+    @single_blas_thread  # one-off linear algebra: docs in blas.py
     def __init__(
         self, config: Config, shortcut: bool = True, problem: MPCProblem | None = None
     ) -> None:
@@ -176,6 +178,7 @@ class Controller:
         self._last_finite: RobotState | None = None
         self._reference_yaw: float | None = None
 
+    @single_blas_thread
     def retuned(self, config: Config) -> Controller:
         """A new controller for ``config``, equal to ``Controller(config, self.shortcut)``.
 
