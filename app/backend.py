@@ -74,15 +74,14 @@ MAX_PENDING_COMMANDS = 256
 RTF_SAMPLES = 50
 #: Latencies kept for the change-to-controller measurement.
 LATENCY_SAMPLES = 200
-#: The dashboard's own default path: a closed 2.5 m x 2 m rectangle with sharp corners.
-DASHBOARD_PATH = PathConfig(
-    waypoints=((0.0, 0.0), (2.5, 0.0), (2.5, 2.0), (0.0, 2.0)), speed=0.5, closed=True
-)
-#: Name of that path in the scenario dropdown.
+#: Name of the dashboard's own default path in the scenario dropdown (a library scenario, so
+#: that ``pepper-mpc run --scenario loop`` runs it too).
 LOOP_SCENARIO = "loop"
 #: Shortest control period the dashboard runs (s): the page's slider minimum, enforced for
 #: presets and uploads too (a horizon of 200 at 1 ms took minutes per period).
 MIN_PERIOD = 0.02
+#: That path: a closed 2.5 m x 2 m rectangle with sharp corners (``scenarios._loop``).
+DASHBOARD_PATH = Scenario.named(LOOP_SCENARIO).path.to_config()
 #: Sim speeds accepted (times real time).
 SIM_SPEED_RANGE = (0.05, 8.0)
 
@@ -1203,4 +1202,4 @@ def _without_path(config: Config) -> Config:
 
 def scenario_names() -> list[str]:
     """The dashboard's loop and the library's named scenarios."""
-    return [LOOP_SCENARIO, *SCENARIOS]
+    return [LOOP_SCENARIO, *(name for name in SCENARIOS if name != LOOP_SCENARIO)]

@@ -19,8 +19,8 @@ import threading
 import time
 from pathlib import Path
 
-#: Default folder of the user's presets.
-DEFAULT_PRESETS_DIR = Path("~/.config/pepper-mpc/presets")
+from pepper_mpc.presets import DEFAULT_PRESETS_DIR
+
 #: Frame rate of the scene (Hz).
 FRAME_RATE = 30.0
 
@@ -118,19 +118,7 @@ def is_loopback(host: str) -> bool:
 
 
 def _initial_config(args: argparse.Namespace, store):  # -> (Config, str)
-    from pepper_mpc.config import resolve_preset
-
-    from .presets import validate_name
-
-    name = args.preset
-    if "/" not in name and not name.endswith((".yaml", ".yml")):
-        if name in store.shipped():
-            return resolve_preset(name), name
-        if validate_name(name) in store.user():
-            from pepper_mpc.config import load_config
-
-            return load_config(store.user_path(name)), name
-    return resolve_preset(name), Path(name).stem
+    return store.resolve(args.preset)  # the rule of pepper-mpc run --preset too
 
 
 class Dashboard:

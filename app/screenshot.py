@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from pepper_mpc.config import resolve_preset
-from pepper_mpc.files import atomic_write_bytes
+from pepper_mpc.files import write_bytes
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                 browser.close()
         finally:
             dash.stop()
-    atomic_write_bytes(Path(args.out), png)
+    write_bytes(Path(args.out), png)
     print(f"wrote {args.out} (t = {session.snapshot().time:.1f} s)")
     return 0
 

@@ -29,7 +29,7 @@ default preset (the paper's weight set 1, N = 20, T = 0.1 s, fixed yaw). It meas
 
 Variants are timed in rounds, round-robin, so that a slow spell of this shared machine falls
 on all of them alike. ``--quick`` is the short run CI uses; ``--json FILE`` writes the same
-numbers (atomically).
+numbers (by the rule of ``files.py``: atomically for a regular file).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ import numpy as np
 from .config import Config, default_config, with_overrides
 from .controller import Controller, Plan, PlanStatus
 from .errors import ConfigError
-from .files import atomic_write_text
+from .files import write_text
 from .loop import ClosedLoop, Cursor
 from .model import Command, RobotState
 from .qp import MPCProblem
@@ -778,9 +778,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
 
 
+#: What each optional package of the bench adds, and the command that installs it.
+BENCH_EXTRAS = {
+    "daqp": "the daqp variants, closed loops and change timings",
+    "scipy": "the cached-Cholesky floor (a cached inverse without it)",
+    "threadpoolctl": "one BLAS thread while a controller is built (pepper_mpc/blas.py)",
+}
+INSTALL_HINT = "pip install 'pepper-mpc[bench]'"
+
+
+def install_hints() -> list[str]:
+    """One line per optional package that is missing, with the install command."""
+    missing = [name for name in BENCH_EXTRAS if importlib.util.find_spec(name) is None]
+    return [
+        f"{name} is not installed: {BENCH_EXTRAS[name]} not measured; install: {INSTALL_HINT}"
+        for name in missing
+    ]
+
+
 def run(args: argparse.Namespace) -> int:
     def progress(text: str) -> None:
         print(f"bench: {text} ...", file=sys.stderr, flush=True)
+
+    for hint in install_hints():  # before a minute of measuring, and again after the table
+        print(f"bench: {hint}", file=sys.stderr, flush=True)
 
     if args.json:
         folder = Path(args.json).parent
@@ -788,6 +809,8 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"folder {str(folder)!r} does not exist", "--json")
     result = measure(quick=args.quick, progress=progress)
     print(format_table(result))
+    for hint in install_hints():
+        print(f"\n{hint}")
     if args.json:
-        atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=False) + "\n")
+        write_text(args.json, json.dumps(result, indent=2, allow_nan=False) + "\n")
     return 0

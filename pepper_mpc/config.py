@@ -29,8 +29,8 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 import yaml
 
-from .errors import ConfigError
-from .files import atomic_write_text
+from .errors import ConfigError, ConfigErrors
+from .files import read_regular_file, write_text
 
 #: Largest horizon accepted (samples). The QP has 4N variables and 10N rows.
 MAX_HORIZON = 200
@@ -38,6 +38,8 @@ MAX_HORIZON = 200
 MAX_PRESET_BYTES = 256 * 1024
 #: Largest number of waypoints in a path.
 MAX_WAYPOINTS = 10_000
+#: Most errors of one file reported (a file with more says so and stops there).
+MAX_REPORTED_ERRORS = 20
 
 _FLOAT_RE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
@@ -280,14 +282,17 @@ def parse_float(value: Any, key: str, source: str = "") -> float:
     """A finite float from a YAML value: int, float, or a string spelling a number."""
     if isinstance(value, bool):
         raise ConfigError(f"expected a number, got a boolean ({value!r})", key, source)
-    if isinstance(value, (int, float)):
-        number = float(value)
-    elif isinstance(value, str) and _FLOAT_RE.match(value.strip()):
-        number = float(value.strip())
-    else:
-        raise ConfigError(f"expected a number, got {_describe(value)}", key, source)
+    try:
+        if isinstance(value, (int, float)):
+            number = float(value)
+        elif isinstance(value, str) and len(value) <= 64 and _FLOAT_RE.match(value.strip()):
+            number = float(value.strip())
+        else:
+            raise ConfigError(f"expected a number, got {describe(value)}", key, source)
+    except OverflowError:  # an int beyond the float range (a 400-digit integer)
+        raise ConfigError(f"too large for a number, got {describe(value)}", key, source) from None
     if not math.isfinite(number):
-        raise ConfigError(f"must be a finite number, got {value!r}", key, source)
+        raise ConfigError(f"must be a finite number, got {describe(value)}", key, source)
     return number
 
 
@@ -298,28 +303,59 @@ def _parse_int(value: Any, key: str, source: str) -> int:
         return value
     if isinstance(value, float) and math.isfinite(value) and value.is_integer():
         return int(value)
-    if isinstance(value, str) and re.fullmatch(r"[+-]?\d+", value.strip()):
+    if isinstance(value, str) and len(value) <= 64 and re.fullmatch(r"[+-]?\d+", value.strip()):
         return int(value.strip())
-    raise ConfigError(f"expected an integer, got {_describe(value)}", key, source)
+    raise ConfigError(f"expected an integer, got {describe(value)}", key, source)
 
 
-def _describe(value: Any) -> str:
-    text = repr(value)
-    if len(text) > 40:
-        text = text[:37] + "..."
-    return f"{type(value).__name__} {text}"
+#: Longest text of a value quoted in a message (characters).
+DESCRIBE_CHARS = 40
+
+
+def describe(value: Any) -> str:
+    """A short description of a value for a message, of bounded size whatever the value.
+
+    Containers are described by their type and size, never printed; text and numbers are
+    quoted up to :data:`DESCRIBE_CHARS` characters (computed from a prefix, never from the
+    whole value's ``repr``).
+    """
+    if isinstance(value, bool) or value is None:
+        return repr(value)
+    if isinstance(value, int):
+        digits = len(str(abs(value))) if abs(value) < 10**DESCRIBE_CHARS else None
+        if digits is None:  # len(str(n)) is itself slow for huge n: count bits instead
+            digits = int(abs(value).bit_length() * math.log10(2)) + 1
+            return f"an integer of about {digits} digits"
+        return f"int {value}"
+    if isinstance(value, float):
+        return f"float {value!r}"
+    if isinstance(value, str):
+        head = repr(value[: DESCRIBE_CHARS + 1])
+        if len(value) > DESCRIBE_CHARS or len(head) > DESCRIBE_CHARS + 2:
+            return f"str {repr(value[: DESCRIBE_CHARS - 3])[:-1]}...' ({len(value)} characters)"
+        return f"str {head}"
+    if isinstance(value, dict):
+        return f"a mapping of {len(value)} key{'s' if len(value) != 1 else ''}"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
+    return f"a value of type {type(value).__name__}"
+
+
+def _describe_number(number: float | int) -> str:
+    return describe(number).removeprefix("int ").removeprefix("float ")
 
 
 def _check_range(number: float, meta: Any, key: str, source: str, unit: str = "") -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
     suffix = f" {unit}" if unit else ""
+    got = _describe_number(number)
     if lo is not None:
         if meta.get("lo_open") and not number > lo:
-            raise ConfigError(f"must be > {lo}{suffix}, got {number}", key, source)
+            raise ConfigError(f"must be > {lo}{suffix}, got {got}", key, source)
         if not meta.get("lo_open") and not number >= lo:
-            raise ConfigError(f"must be >= {lo}{suffix}, got {number}", key, source)
+            raise ConfigError(f"must be >= {lo}{suffix}, got {got}", key, source)
     if hi is not None and not number <= hi:
-        raise ConfigError(f"must be <= {hi}{suffix}, got {number}", key, source)
+        raise ConfigError(f"must be <= {hi}{suffix}, got {got}", key, source)
 
 
 def _coerce_field(fld: dataclasses.Field, hint: Any, value: Any, key: str, source: str) -> Any:
@@ -328,12 +364,12 @@ def _coerce_field(fld: dataclasses.Field, hint: Any, value: Any, key: str, sourc
         choices = get_args(hint)
         if not isinstance(value, str) or value not in choices:
             raise ConfigError(
-                f"must be one of {', '.join(choices)}, got {_describe(value)}", key, source
+                f"must be one of {', '.join(choices)}, got {describe(value)}", key, source
             )
         return value
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"expected true or false, got {_describe(value)}", key, source)
+            raise ConfigError(f"expected true or false, got {describe(value)}", key, source)
         return value
     if hint is int:
         number = _parse_int(value, key, source)
@@ -348,35 +384,86 @@ def _coerce_field(fld: dataclasses.Field, hint: Any, value: Any, key: str, sourc
     raise TypeError(f"unsupported field type {hint!r} for {key}")  # a bug, not bad input
 
 
+def key_text(name: Any) -> str:
+    """A key as shown in a message: bounded, whatever the file holds."""
+    text = name if isinstance(name, str) else describe(name)
+    return text if len(text) <= DESCRIBE_CHARS else text[: DESCRIBE_CHARS - 3] + "..."
+
+
+class _Problems:
+    """Collects the errors of one file so that all of them are reported (up to a bound)."""
+
+    def __init__(self) -> None:
+        self.errors: list[ConfigError] = []
+
+    def add(self, error: ConfigError) -> None:
+        self.errors.extend(error.errors if isinstance(error, ConfigErrors) else [error])
+        if len(self.errors) > MAX_REPORTED_ERRORS:  # enough to say: stop looking
+            self.raise_if_any()
+
+    def raise_if_any(self) -> None:
+        if len(self.errors) == 1:
+            raise self.errors[0]
+        if self.errors:
+            raise ConfigErrors(self.errors)
+
+
 def _build_section(cls: type, data: Any, prefix: str, source: str) -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"expected a mapping of keys, got {_describe(data)}", prefix, source)
+        raise ConfigError(f"expected a mapping of keys, got {describe(data)}", prefix, source)
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    for name in data:
-        if not isinstance(name, str) or name not in fields:
-            known = ", ".join(fields)
-            raise ConfigError(f"unknown key (known: {known})", f"{prefix}.{name}", source)
+    problems = _Problems()
     values = {}
     for name, value in data.items():
-        values[name] = _coerce_field(fields[name], hints[name], value, f"{prefix}.{name}", source)
+        key = f"{prefix}.{key_text(name)}"
+        if not isinstance(name, str) or name not in fields:
+            problems.add(ConfigError(f"unknown key (known: {', '.join(fields)})", key, source))
+            continue
+        try:
+            values[name] = _coerce_field(fields[name], hints[name], value, key, source)
+        except ConfigError as exc:
+            problems.add(exc)
+    problems.raise_if_any()
     return cls(**values)
 
 
-def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
-    """Validate a path mapping ``{waypoints: [[x, y], ...], speed: v, closed: bool}``."""
+#: Keys of a path, in a preset's ``path:`` section and in a ``--path`` file alike.
+PATH_KEYS = ("waypoints", "speed", "closed")
+#: Keys only a ``--path`` file accepts (read by ``reference.Scenario.from_dict``).
+RUN_PATH_KEYS = ("duration", "pushes")
+#: Why a preset's path has no duration and no pushes.
+PRESET_PATH_NOTE = (
+    "duration and pushes belong to a --path file only: a preset's path is the one the "
+    "dashboard follows, with no end (it holds at the last waypoint, or laps a closed path) "
+    "and its pushes come from the page"
+)
+
+
+def parse_path(
+    data: Any, source: str = "", prefix: str = "path", run_keys: bool = False
+) -> PathConfig:
+    """Validate a path mapping ``{waypoints: [[x, y], ...], speed: v, closed: bool}``.
+
+    Args:
+        prefix: dotted key of the mapping (``"path"`` in a preset, ``""`` for a file).
+        run_keys: the caller reads :data:`RUN_PATH_KEYS` itself (a ``--path`` file), so
+            they are accepted and named in the unknown-key message; otherwise (a preset's
+            ``path:``) the message says why they are not accepted.
+    """
     if not isinstance(data, dict):
         raise ConfigError(
-            f"expected a mapping with waypoints and speed, got {_describe(data)}", prefix, source
+            f"expected a mapping with waypoints and speed, got {describe(data)}", prefix, source
         )
-    allowed = {"waypoints", "speed", "closed"}
+    known = PATH_KEYS + RUN_PATH_KEYS if run_keys else PATH_KEYS
     for name in data:
-        if name not in allowed:
+        if name not in known:
+            note = "" if run_keys else f"; {PRESET_PATH_NOTE}"
             raise ConfigError(
-                f"unknown key (known: {', '.join(sorted(allowed))})",
-                f"{prefix}.{name}" if prefix else str(name),
+                f"unknown key (known: {', '.join(sorted(known))}){note}",
+                f"{prefix}.{key_text(name)}" if prefix else key_text(name),
                 source,
             )
     key = f"{prefix}.waypoints" if prefix else "waypoints"
@@ -389,7 +476,7 @@ def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
     for i, point in enumerate(raw):
         if not isinstance(point, (list, tuple)) or len(point) != 2:
             raise ConfigError(
-                f"waypoint {i} must be a pair [x, y], got {_describe(point)}", key, source
+                f"waypoint {i} must be a pair [x, y], got {describe(point)}", key, source
             )
         xy = tuple(parse_float(v, f"{key}[{i}]", source) for v in point)
         if max(abs(xy[0]), abs(xy[1])) > 1e4:
@@ -404,7 +491,7 @@ def parse_path(data: Any, source: str = "", prefix: str = "path") -> PathConfig:
     closed = data.get("closed", False)
     if not isinstance(closed, bool):
         raise ConfigError(
-            f"expected true or false, got {_describe(closed)}",
+            f"expected true or false, got {describe(closed)}",
             f"{prefix}.closed" if prefix else "closed",
             source,
         )
@@ -420,26 +507,40 @@ def config_from_dict(data: Any, source: str = "", base: Config | None = None) ->
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(
-            f"a preset must be a mapping of sections, got {_describe(data)}", "", source
+        kind = f"{type(data).__name__} of {len(data)} characters" if isinstance(data, str) else None
+        raise ConfigError(  # the file is not a preset: describe it, never quote it
+            f"a preset must be a mapping of sections, got {kind or describe(data)}", "", source
         )
     known = list(SECTIONS) + ["path"]
+    problems = _Problems()
     for name in data:
         if not isinstance(name, str) or name not in known:
-            raise ConfigError(f"unknown section (known: {', '.join(known)})", str(name), source)
+            problems.add(
+                ConfigError(f"unknown section (known: {', '.join(known)})", key_text(name), source)
+            )
     changes: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
         if name in data:
             merged = dataclasses.asdict(getattr(base, name))
             section = data[name]
             if section is not None and not isinstance(section, dict):
-                raise ConfigError(
-                    f"expected a mapping of keys, got {_describe(section)}", name, source
+                problems.add(
+                    ConfigError(
+                        f"expected a mapping of keys, got {describe(section)}", name, source
+                    )
                 )
+                continue
             merged.update(section or {})
-            changes[name] = _build_section(cls, merged, name, source)
+            try:
+                changes[name] = _build_section(cls, merged, name, source)
+            except ConfigError as exc:
+                problems.add(exc)
     if "path" in data:
-        changes["path"] = None if data["path"] is None else parse_path(data["path"], source)
+        try:
+            changes["path"] = None if data["path"] is None else parse_path(data["path"], source)
+        except ConfigError as exc:
+            problems.add(exc)
+    problems.raise_if_any()
     return dataclasses.replace(base, **changes)
 
 
@@ -460,8 +561,53 @@ def config_to_dict(config: Config) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- YAML
 
 
+class _Refused(yaml.MarkedYAMLError):
+    """YAML that parses but that presets and path files do not accept."""
+
+
+class StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` (no tags that construct objects) that also refuses, at parse time:
+
+    * anchors and aliases (``&a``, ``*a``): presets and path files never need them, and
+      nested aliases expand exponentially (a 574-byte file makes gigabytes of values);
+    * a key given twice in one mapping (PyYAML keeps the last silently).
+    """
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            raise _Refused(
+                problem="YAML aliases (*name) are not accepted", problem_mark=event.start_mark
+            )
+        if getattr(event, "anchor", None) is not None:
+            raise _Refused(
+                problem="YAML anchors (&name) are not accepted", problem_mark=event.start_mark
+            )
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            first: dict[Any, int] = {}
+            for key_node, _value in node.value:
+                if not isinstance(key_node, yaml.ScalarNode):
+                    continue  # a complex key: construct_mapping refuses it (unhashable)
+                key = self.construct_object(key_node, deep=deep)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in first:
+                        raise _Refused(
+                            problem=f"duplicate key '{key_text(key)}' (first at line {first[key]})",
+                            problem_mark=key_node.start_mark,
+                        )
+                    first[key] = line
+                except TypeError:
+                    continue  # unhashable: refused by PyYAML itself below
+        return super().construct_mapping(node, deep=deep)
+
+
 def safe_yaml_load(text: str | bytes, source: str = "") -> Any:
-    """``yaml.safe_load`` with every parser error turned into a :class:`ConfigError`."""
+    """Parse YAML with :class:`StrictLoader`; every error becomes a :class:`ConfigError`
+    whose message has the line and column, and never the file's content."""
     if isinstance(text, bytes):
         if len(text) > MAX_PRESET_BYTES:
             raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
@@ -472,14 +618,36 @@ def safe_yaml_load(text: str | bytes, source: str = "") -> Any:
     if len(text) > MAX_PRESET_BYTES:
         raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=StrictLoader)  # StrictLoader is a SafeLoader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"malformed YAML{where}: {problem}", "", source) from None
+        kind = "refused YAML" if isinstance(exc, _Refused) else "malformed YAML"
+        raise ConfigError(f"{kind}{where}: {_bounded(problem)}", "", source) from None
     except (ValueError, TypeError, RecursionError) as exc:  # e.g. int overflow in a tag
-        raise ConfigError(f"malformed YAML: {exc}", "", source) from None
+        problem = f"{type(exc).__name__}: {_bounded(str(exc))}"
+        raise ConfigError(f"malformed YAML: {problem}", "", source) from None
+
+
+def _bounded(text: str, limit: int = 120) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: What a file with no YAML document in it is told (the same rule for every reader).
+EMPTY_FILE = "the file is empty (no settings; a preset of default values is written {})"
+
+
+def parse_preset_file(data: bytes, source: str) -> Config:
+    """A preset file's bytes: refused if larger than :data:`MAX_PRESET_BYTES` or empty
+    (nothing but blanks and comments), else parsed and validated. ``validate``, ``run
+    --preset FILE`` and the dashboard's uploads all read files through this."""
+    if len(data) > MAX_PRESET_BYTES:
+        raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
+    parsed = safe_yaml_load(data, source)
+    if parsed is None:
+        raise ConfigError(EMPTY_FILE, "", source)
+    return config_from_dict(parsed, source)
 
 
 def load_config_text(text: str | bytes, source: str = "") -> Config:
@@ -488,17 +656,13 @@ def load_config_text(text: str | bytes, source: str = "") -> Config:
 
 
 def load_config(path: str | Path) -> Config:
-    """Read and validate a preset file. Raises :class:`ConfigError` naming key and file."""
-    path = Path(path)
+    """Read and validate a preset file. Raises :class:`ConfigError` naming key and file.
+
+    Only regular files are read, and at most :data:`MAX_PRESET_BYTES` of them (a FIFO or
+    ``/dev/zero`` is refused unread); an empty file is refused (:func:`parse_preset_file`).
+    """
     source = str(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_PRESET_BYTES:
-            raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read file ({exc.strerror or exc})", "", source) from None
-    return load_config_text(data, source)
+    return parse_preset_file(read_regular_file(path, MAX_PRESET_BYTES, source), source)
 
 
 def dump_config(config: Config, header: str = "") -> str:
@@ -515,8 +679,8 @@ def dump_config(config: Config, header: str = "") -> str:
 
 
 def save_config(config: Config, path: str | Path, header: str = "") -> None:
-    """Write a preset atomically."""
-    atomic_write_text(path, dump_config(config, header))
+    """Write a preset (``files.py``'s rule: atomically for a regular file)."""
+    write_text(path, dump_config(config, header))
 
 
 def with_overrides(config: Config, assignments: list[str], source: str = "--set") -> Config:
@@ -524,7 +688,7 @@ def with_overrides(config: Config, assignments: list[str], source: str = "--set"
     data: dict[str, Any] = {}
     for text in assignments:
         if "=" not in text:
-            raise ConfigError(f"expected KEY=VALUE, got {text!r}", "", source)
+            raise ConfigError(f"expected KEY=VALUE, got {describe(text)}", "", source)
         key, raw = text.split("=", 1)
         key = key.strip()
         parts = key.split(".")

@@ -30,3 +30,41 @@ class ConfigError(PepperMPCError, ValueError):
 
 class SolverUnavailableError(PepperMPCError):
     """A QP backend was asked for but its package is not installed."""
+
+
+class OutputError(PepperMPCError):
+    """A file could not be written (see ``files.py``); nothing half-written is left behind.
+
+    Attributes:
+        path: the file as given (``"-"`` for standard output).
+        problem: what went wrong, in words.
+    """
+
+    def __init__(self, problem: str, path: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+class ConfigErrors(ConfigError):
+    """Several problems of one file or of one set of ``--set`` values, reported together.
+
+    Attributes:
+        errors: the problems, each a :class:`ConfigError`, in the file's order (at most
+            ``config.MAX_REPORTED_ERRORS`` + 1: past the bound the file is not read further).
+        key, source: those of the first problem.
+    """
+
+    def __init__(self, errors: list[ConfigError]) -> None:
+        from .config import MAX_REPORTED_ERRORS  # the bound lives with the configuration
+
+        self.errors = tuple(errors)
+        first = self.errors[0]
+        shown = self.errors[:MAX_REPORTED_ERRORS]
+        more = len(self.errors) - len(shown)
+        lines = [f"  {': '.join(p for p in (e.key, e.problem) if p)}" for e in shown]
+        if more:
+            lines.append("  ... and more (not read further)")
+        count = f"{len(shown)}{'+' if more else ''} problems"
+        super().__init__(count + ":\n" + "\n".join(lines), "", first.source)
+        self.key = first.key

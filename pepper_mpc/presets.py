@@ -1,29 +1,40 @@
-"""Presets of the dashboard: the shipped ones (read-only) and the user's (one folder).
+"""Presets by name: the shipped ones (read-only) and the user's (one folder).
+
+The dashboard and the command line (``run``, ``validate``, ``presets``) share this, with the
+same default folder (:data:`DEFAULT_PRESETS_DIR`, option ``--presets-dir``).
 
 A user preset is ``<presets dir>/<name>.yaml`` in the format :mod:`pepper_mpc.config` reads
 and validates. Names are a short allow-list (letters, digits, ``_ - .`` and spaces; no leading
 dot, no ``..``, no separators, no NUL, at most :data:`MAX_NAME_LENGTH` characters), so a name
-can never reach outside the folder. Saves are atomic (``config.save_config``); an existing
-preset is replaced only when the caller says ``overwrite=True`` (the page asks first).
-Uploaded files larger than ``config.MAX_PRESET_BYTES`` are refused before parsing.
+can never reach outside the folder. A file of the folder that is a symbolic link to a file
+outside it is neither listed nor read (the page must not read, or show, files outside its
+folder), and a save replaces such a link instead of writing through it. Saves follow
+``files.py``'s rule (atomic for a regular file); an existing preset is replaced only when the
+caller says ``overwrite=True`` (the page asks first). Uploaded files larger than
+``config.MAX_PRESET_BYTES`` and empty files are refused before parsing
+(``config.parse_preset_file``, the rule of ``pepper-mpc validate`` too).
 """
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from pepper_mpc.config import (
-    MAX_PRESET_BYTES,
+from .config import (
     Config,
     dump_config,
     load_config,
-    load_config_text,
+    parse_preset_file,
+    resolve_preset,
     save_config,
     shipped_presets,
 )
-from pepper_mpc.errors import ConfigError
+from .errors import ConfigError
+
+#: The user's presets folder unless ``--presets-dir`` says otherwise (dashboard and CLI).
+DEFAULT_PRESETS_DIR = Path("~/.config/pepper-mpc/presets")
 
 #: Longest preset name accepted (characters).
 MAX_NAME_LENGTH = 64
@@ -76,7 +87,7 @@ class PresetStore:
         user_dir: folder of the user's presets; created at the first save.
     """
 
-    def __init__(self, user_dir: str | Path) -> None:
+    def __init__(self, user_dir: str | Path = DEFAULT_PRESETS_DIR) -> None:
         self.user_dir = Path(user_dir).expanduser()
 
     # ----------------------------------------------------------------- listing
@@ -91,10 +102,17 @@ class PresetStore:
         out = {}
         for file in sorted(self.user_dir.glob("*.yaml")):
             try:
-                out[validate_name(file.stem)] = file
+                name = validate_name(file.stem)
             except ConfigError:
                 continue  # a file we would not have written: not listed
+            if self._inside(file):
+                out[name] = file
         return out
+
+    def _inside(self, file: Path) -> bool:
+        """Whether ``file`` (in the folder) resolves to a file in the folder (links too)."""
+        folder = os.path.realpath(self.user_dir)
+        return os.path.dirname(os.path.realpath(file)) == folder
 
     def entries(self) -> list[PresetEntry]:
         """Shipped presets first, then the user's."""
@@ -120,7 +138,38 @@ class PresetStore:
     def load(self, label: str) -> Config:
         """The preset shown as ``label`` in the dropdown (shipped or user)."""
         e = self.entry(label)
-        return load_config(self.shipped()[e.name] if e.shipped else self.user_path(e.name))
+        return load_config(self.shipped()[e.name] if e.shipped else self.user_file(e.name))
+
+    def user_file(self, name: str) -> Path:
+        """The file of an existing user preset, refused if it is a link out of the folder."""
+        path = self.user_path(name)
+        if path.is_symlink() and not self._inside(path):
+            raise ConfigError(
+                "a link to a file outside the presets folder: not read", "", f"preset {name!r}"
+            )
+        return path
+
+    def resolve(self, name_or_path: str) -> tuple[Config, str]:
+        """A ``--preset`` argument: a file if it has a ``/`` or ends in .yaml/.yml, else a
+        shipped preset's name, else a user preset's. Returns the configuration and its name.
+        """
+        if "/" in name_or_path or name_or_path.endswith((".yaml", ".yml")):
+            return load_config(name_or_path), Path(name_or_path).stem
+        if name_or_path in self.shipped():
+            return resolve_preset(name_or_path), name_or_path
+        try:
+            name = validate_name(name_or_path)
+        except ConfigError:
+            name = ""
+        if name and self.user_path(name).exists():
+            return load_config(self.user_file(name)), name
+        known = ", ".join(self.shipped())
+        mine = ", ".join(self.user()) or "none"
+        raise ConfigError(
+            f"no preset of that name (shipped: {known}; yours in {self.user_dir}: {mine})",
+            "",
+            name_or_path,
+        )
 
     def save(self, name: str, config: Config, overwrite: bool = False) -> Path:
         """Write ``config`` as the user preset ``name`` (atomically) and return its file.
@@ -135,9 +184,11 @@ class PresetStore:
                 f"{name!r} is a shipped preset (read-only): choose another name", "name"
             )
         path = self.user_path(name)
-        if path.exists() and not overwrite:
+        if (path.exists() or path.is_symlink()) and not overwrite:
             raise PresetExistsError(f"preset {name!r} exists: confirm to overwrite", "name")
         self.user_dir.mkdir(parents=True, exist_ok=True)
+        if path.is_symlink() and not self._inside(path):
+            path.unlink()  # never write through a link out of the folder: replace the link
         save_config(config, path, header=f"pepper-mpc preset {name!r}, saved by the dashboard")
         return path
 
@@ -145,11 +196,7 @@ class PresetStore:
     def parse_upload(filename: str, content: bytes) -> Config:
         """Validate an uploaded preset file; refuses files over ``MAX_PRESET_BYTES``."""
         source = f"upload {filename}" if filename else "upload"
-        if len(content) > MAX_PRESET_BYTES:
-            raise ConfigError(f"file larger than {MAX_PRESET_BYTES} bytes", "", source)
-        if not content.strip():
-            raise ConfigError("the file is empty", "", source)
-        return load_config_text(content, source)
+        return parse_preset_file(content, source)
 
     @staticmethod
     def text(config: Config, name: str = "") -> str:

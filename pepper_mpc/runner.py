@@ -26,7 +26,7 @@ import numpy as np
 
 from .config import Config
 from .controller import Controller, Plan
-from .files import commit_temporary, discard_temporary, open_temporary
+from .files import Output
 from .loop import ClosedLoop, Cursor, Period
 from .metrics import Metrics, MetricsAccumulator
 from .scenarios import Scenario
@@ -72,19 +72,20 @@ class RunLog:
     duration: float
 
     def to_csv(self, path: str | Path) -> None:
-        """Write the log as CSV (atomically)."""
+        """Write the log as CSV (by ``files.py``'s rule: atomically for a regular file)."""
         with CsvWriter(path) as writer:
             for k in range(len(self.columns["t"])):
                 writer.write([self.columns[c][k] for c in COLUMNS])
 
 
 class CsvWriter:
-    """Streams rows to a temporary file and renames it over ``path`` when closed cleanly."""
+    """Streams rows to ``path`` by ``files.py``'s rule: a regular file is written to a
+    temporary file renamed over it when closed cleanly; ``-``, FIFOs and devices are streamed."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self._tmp, self._binary = open_temporary(self.path)
-        self._file = io.TextIOWrapper(self._binary, encoding="utf-8", newline="")
+        self.path = path
+        self._output = Output(path)
+        self._file = io.TextIOWrapper(self._output.handle, encoding="utf-8", newline="")
         self._csv = csv.writer(self._file, lineterminator="\n")
         self._csv.writerow(COLUMNS)
 
@@ -99,11 +100,16 @@ class CsvWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self._file.flush()
+        try:
+            self._file.detach()  # the text layer's last rows into the output's buffer
+        except BaseException:
+            self._output.discard()
+            if exc_type is None:
+                raise
         if exc_type is None:
-            commit_temporary(self._tmp, self._binary, self.path)
+            self._output.commit()  # removes its temporary file itself if that fails
         else:
-            discard_temporary(self._tmp, self._binary)
+            self._output.discard()
 
 
 def _format(value) -> str:

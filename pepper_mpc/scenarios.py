@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any
 
-from .config import parse_float, parse_path, safe_yaml_load
+from .config import key_text, parse_float, parse_path, safe_yaml_load
 from .errors import ConfigError
+from .files import read_regular_file
 from .reference import Path, arc_polyline
 from .sim.base import Push
 
@@ -41,17 +42,14 @@ class Scenario:
         """A ``--path`` file: YAML or JSON with ``waypoints``, ``speed`` and optionally
         ``closed``, ``duration`` (s) and ``pushes`` (list of ``{start, duration, force}``)."""
         source = str(file)
-        try:
-            raw = FilePath(file).read_bytes()
-        except OSError as exc:
-            raise ConfigError(f"cannot read file ({exc.strerror or exc})", "", source) from None
-        if len(raw) > MAX_PATH_FILE_BYTES:
-            raise ConfigError(f"file larger than {MAX_PATH_FILE_BYTES} bytes", "", source)
+        raw = read_regular_file(file, MAX_PATH_FILE_BYTES, source)  # no FIFO, no /dev/zero
         if source.endswith(".json"):
             try:
-                data = json.loads(raw.decode("utf-8"))
+                data = json.loads(raw.decode("utf-8"), object_pairs_hook=_unique_keys)
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
                 raise ConfigError(f"malformed JSON: {exc}", "", source) from None
+            except _DuplicateKey as exc:
+                raise ConfigError(f"refused JSON: {exc}", "", source) from None
         else:
             data = safe_yaml_load(raw, source)  # YAML is a superset of JSON
         return Scenario.from_dict(data, source, name=FilePath(file).stem)
@@ -62,7 +60,7 @@ class Scenario:
             raise ConfigError("expected a mapping with waypoints and speed", "", source)
         extra = {k: data[k] for k in ("duration", "pushes") if k in data}
         core = {k: v for k, v in data.items() if k not in ("duration", "pushes")}
-        path = Path.from_config(parse_path(core, source, prefix=""))
+        path = Path.from_config(parse_path(core, source, prefix="", run_keys=True))
         duration = None
         if "duration" in extra:
             duration = parse_float(extra["duration"], "duration", source)
@@ -80,6 +78,20 @@ class Scenario:
             pushes=pushes,
             description=f"path from {source}" if source else "path",
         )
+
+
+class _DuplicateKey(ValueError):
+    """A JSON object with a key given twice."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads``'s object hook: refuse a key given twice (JSON keeps the last)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(f"duplicate key '{key_text(key)}'")
+        out[key] = value
+    return out
 
 
 def default_duration(path: Path) -> float:
@@ -167,9 +179,21 @@ def _push() -> Scenario:
     )
 
 
+def _loop() -> Scenario:
+    path = Path([[0.0, 0.0], [2.5, 0.0], [2.5, 2.0], [0.0, 2.0]], speed=0.5, closed=True)
+    return Scenario(
+        "loop",
+        path,
+        default_duration(path),
+        description="the dashboard's default path: a closed 2.5 m x 2 m rectangle with sharp "
+        "corners at 0.5 m/s (one lap + 3 s)",
+    )
+
+
 SCENARIOS = {
     "sharp_turn": _sharp_turn,
     "complex": _complex,
     "high_speed": _high_speed,
     "push": _push,
+    "loop": _loop,
 }

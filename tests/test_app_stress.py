@@ -261,23 +261,13 @@ _CHILD = textwrap.dedent("""
     if mode == "before_rename":
         files.os.replace = block
     elif mode == "mid_write":
-        real_fdopen = os.fdopen
+        real_write = os.write
 
-        class HalfWriter:
-            def __init__(self, handle):
-                self.handle = handle
-            def __enter__(self):
-                return self
-            def __exit__(self, *exc):
-                return self.handle.__exit__(*exc)
-            def write(self, data):
-                self.handle.write(data[: len(data) // 2])
-                self.handle.flush()
-                block()
-            def __getattr__(self, name):
-                return getattr(self.handle, name)
+        def half(fd, data):  # files.Output writes through os.write
+            real_write(fd, bytes(data)[: len(data) // 2])
+            block()
 
-        files.os.fdopen = lambda fd, *a, **k: HalfWriter(real_fdopen(fd, *a, **k))
+        files.os.write = half
     if mode == "loop":
         print("looping", flush=True)
         for i in range(1_000_000):

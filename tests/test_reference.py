@@ -76,7 +76,7 @@ def test_projection_finds_the_nearest_arc_length() -> None:
 
 
 def test_named_scenarios() -> None:
-    assert set(SCENARIOS) == {"sharp_turn", "complex", "high_speed", "push"}
+    assert set(SCENARIOS) == {"sharp_turn", "complex", "high_speed", "push", "loop"}
     turn = Scenario.named("sharp_turn")
     segs = np.diff(turn.path.waypoints, axis=0)
     cross = segs[0, 0] * segs[1, 1] - segs[0, 1] * segs[1, 0]

@@ -72,11 +72,11 @@ def test_written_files_are_readable_by_others(tmp_path) -> None:
     import os
     import stat
 
-    from pepper_mpc.files import atomic_write_text
+    from pepper_mpc.files import write_text
 
     old = os.umask(0o022)
     try:
-        atomic_write_text(tmp_path / "a.txt", "x")
+        write_text(tmp_path / "a.txt", "x")
         with CsvWriter(tmp_path / "b.csv") as writer:
             writer.write([0.0] * len(COLUMNS))
     finally:
@@ -88,7 +88,7 @@ def test_written_files_are_readable_by_others(tmp_path) -> None:
 def test_leftovers_of_killed_writes_are_removed_once_stale(tmp_path) -> None:
     import os
 
-    from pepper_mpc.files import atomic_write_text
+    from pepper_mpc.files import write_text
 
     target = tmp_path / "p.yaml"
     old = tmp_path / ".p.yaml.0123456789ab.tmp"
@@ -99,7 +99,7 @@ def test_leftovers_of_killed_writes_are_removed_once_stale(tmp_path) -> None:
     two_hours_ago = os.path.getmtime(old) - 7200
     os.utime(old, (two_hours_ago, two_hours_ago))
     os.utime(other, (two_hours_ago, two_hours_ago))
-    atomic_write_text(target, "whole")
+    write_text(target, "whole")
     assert target.read_text() == "whole"
     assert not old.exists()  # stale leftover of this file: removed
     assert young.exists()  # may belong to a write in progress: kept

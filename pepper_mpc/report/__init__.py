@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 
 from ..errors import PepperMPCError
-from ..files import atomic_write_text
+from ..files import write_text
 from .analysis import backward_excursion, curves, first_corner, measures, turn_behaviour
 from .claims import LARGE_ALPHA3, NEAR_BOUND_RATIO
 from .experiments import ALPHA3_POINTS_QUICK, QUICK_DURATIONS, experiments
@@ -91,8 +91,8 @@ def make_report(
     claims = all_claims(exps, results)
     figures = draw_figures(exps, results, folder)
     files = [folder / name for name in figures.values()]
-    atomic_write_text(folder / "report.md", render_markdown(exps, results, claims, quick))
-    atomic_write_text(
+    write_text(folder / "report.md", render_markdown(exps, results, claims, quick))
+    write_text(
         folder / "metrics.json",
         json.dumps(metrics_record(exps, results, claims, quick), indent=1, allow_nan=False) + "\n",
     )

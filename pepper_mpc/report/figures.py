@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import geometry
-from ..files import atomic_write_bytes
+from ..files import write_bytes
 from ..runner import RunLog
 from .analysis import (
     BACKWARD_WINDOW,
@@ -75,7 +75,7 @@ def figure_class():
 def save_png(fig: Any, path: FilePath) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    atomic_write_bytes(path, buf.getvalue())
+    write_bytes(path, buf.getvalue())
 
 
 def _instants(log: RunLog, count: int = 5) -> list[int]:

@@ -19,7 +19,7 @@ from typing import Any
 from optuna.trial import FrozenTrial, TrialState
 
 from ..config import dump_config, load_config_text
-from ..files import atomic_write_bytes, atomic_write_text
+from ..files import write_bytes, write_text
 from .spec import Objective, Source, TuneSpec
 
 
@@ -89,13 +89,13 @@ def export(
     for src in spec.sources:
         if src.kind == "path":
             (out / "paths").mkdir(exist_ok=True)
-            atomic_write_text(out / path_file(src), src.text)
+            write_text(out / path_file(src), src.text)
     best = front(trials, spec.objectives)
-    atomic_write_text(out / "trials.csv", trials_csv(spec, trials))
+    write_text(out / "trials.csv", trials_csv(spec, trials))
     points = write_presets(study_name, spec, best, out)
-    atomic_write_text(out / "pareto.csv", pareto_csv(spec, points))
+    write_text(out / "pareto.csv", pareto_csv(spec, points))
     picture = write_picture(spec, trials, best, base, out / "pareto.png")
-    atomic_write_text(
+    write_text(
         out / "report.md",
         report_md(study_name, spec, trials, points, base, importances, command, storage, picture),
     )
@@ -168,7 +168,7 @@ def write_presets(
         text = dump_config(config, header)
         if load_config_text(text, rel) != config:  # the contract of dump_config; a bug if not
             raise RuntimeError(f"{rel}: the preset does not read back as the trial's config")
-        atomic_write_text(out / rel, text)
+        write_text(out / rel, text)
         points.append(FrontPoint(t.number, params, tuple(t.values), Path(rel)))
     return points
 
@@ -236,7 +236,7 @@ def write_picture(
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    atomic_write_bytes(file, buf.getvalue())
+    write_bytes(file, buf.getvalue())
     return ""
 
 
