@@ -148,6 +148,8 @@ def setting_warnings(config, scenario, overrides: list[str]) -> list[str]:
             out.append(f"--set {key} has no effect on the kinematic plant (sim.kind=dynamic)")
         elif kinematic and key == "sim.seed":
             out.append("--set sim.seed has no effect on the kinematic plant (it draws nothing)")
+        elif config.sim.kind != "mujoco" and key.startswith("mujoco."):
+            out.append(f"--set {key} has no effect unless sim.kind=mujoco")
         elif config.controller.yaw == "fixed" and key.startswith("limits.yaw_"):
             out.append(f"--set {key} has no effect with controller.yaw=fixed")
         elif config.controller.model == "one_mass" and key.startswith("robot.body_reach_"):
