@@ -229,6 +229,8 @@ class Snapshot:
     prev_main: Pose | None = None
     prev_ghost: Pose | None = None
     ghost_plots: dict[str, np.ndarray] = field(default_factory=dict)
+    #: What the real-time guard says when the loop runs slower than asked ("" otherwise).
+    lag: str = ""
 
 
 # ----------------------------------------------------------------------------- lane
@@ -1181,8 +1183,8 @@ class Session:
                 path_line=np.array(line),
                 main=main,
                 ghost=ghost,
-                message=self._message
-                or self.realtime.lag_message(
+                message=self._message,
+                lag=self.realtime.lag_message(
                     numbers["rtf"], self._sim_speed, len(self._rtf) if self._playing else 0
                 ),
                 published=published,

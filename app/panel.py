@@ -901,6 +901,7 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
         + "\n".join(rows)
         + fall
         + (f"\n\n{escape_markdown(snap.message)}" if snap.message else "")
+        + (f"\n\n{escape_markdown(snap.lag)}" if snap.lag else "")
     )
 
 

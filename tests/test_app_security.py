@@ -625,7 +625,7 @@ def test_a_loop_that_cannot_keep_up_rests_says_so_and_pauses(monkeypatch) -> Non
     session.start()
     try:
         session.play()
-        assert _wait(lambda: "cannot keep up" in session.snapshot().message, timeout=60.0)
+        assert _wait(lambda: "cannot keep up" in session.snapshot().lag, timeout=60.0)
         lagging = session.snapshot()
         assert all(r >= 0.5 * work for r in rests), rests
         # A limit of 0.1 s of work per period: three slow periods in a row pause the loop.
@@ -640,7 +640,7 @@ def test_a_loop_that_cannot_keep_up_rests_says_so_and_pauses(monkeypatch) -> Non
     _figure(
         "realtime",
         f"x8 asked, {work} s of work per period: rests {min(rests):.3f}..{max(rests):.3f} s, "
-        f"real-time factor {lagging.main.numbers['rtf']:.2f}; message {lagging.message!r}; "
+        f"real-time factor {lagging.main.numbers['rtf']:.2f}; status says {lagging.lag!r}; "
         f"then paused: {paused.message!r}",
     )
 
