@@ -68,3 +68,8 @@ class ConfigErrors(ConfigError):
         count = f"{len(shown)}{'+' if more else ''} problems"
         super().__init__(count + ":\n" + "\n".join(lines), "", first.source)
         self.key = first.key
+
+
+class ShapeError(PepperMPCError, ValueError):
+    """An array handed to the library has the wrong shape; the message states the expected
+    and the given shape."""

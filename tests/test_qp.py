@@ -220,3 +220,50 @@ def test_unconstrained_case_is_a_direct_solve(rng: np.random.Generator) -> None:
     big = 1e3  # every row inactive
     res = backend.solve(g, lo - big, hi + big)
     np.testing.assert_allclose(res.x, np.linalg.solve(p.hessian, -g), rtol=1e-6, atol=1e-9)
+
+
+def test_blocks_are_named_and_weighted_by_name() -> None:
+    """Residuals and row groups carry names and equations; weights attach by name."""
+    p = MPCProblem(make_config())
+    assert [r.name for r in p.residuals] == ["O1x", "O2x", "O3px", "O3cx"] + [
+        "O1y",
+        "O2y",
+        "O3py",
+        "O3cy",
+    ]
+    assert [g.name for g in p.groups] == ["cop", "base_velocity", "base_acceleration", "body"]
+    assert all("eq" in r.equation for r in p.residuals) and all(
+        "eq" in g.equation for g in p.groups
+    )
+    # Only alpha2 changes: the Hessian changes by the O2 terms alone, (alpha2' - alpha2) U^T U.
+    q = p.reweighted(make_config(alpha2=4.0))
+    U = p.prediction.U_pos
+    diff = q.hessian - p.hessian
+    for a in (0, 1):
+        block = p.variables.base(a)
+        np.testing.assert_allclose(diff[block, block], U.T @ U, rtol=1e-9, atol=1e-12)
+    diff[p.variables.base(0), p.variables.base(0)] = 0.0
+    diff[p.variables.base(1), p.variables.base(1)] = 0.0
+    np.testing.assert_allclose(diff, 0.0, atol=1e-12)
+    one = MPCProblem(make_config("one_mass"))
+    assert [r.name for r in one.residuals] == ["O1x", "O2x", "O3px", "O1y", "O2y", "O3py"]
+
+
+def test_public_entry_points_state_expected_and_given_shapes() -> None:
+    from pepper_mpc.errors import ShapeError
+
+    p = MPCProblem(make_config(N=8))
+    ok = np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((8, 2)), np.zeros((8, 2))
+    with pytest.raises(ShapeError, match=r"ref_pos: expected shape \(8, 2\), got \(2, 8\)"):
+        p.theta(ok[0], ok[1], np.zeros((2, 8)), ok[3])
+    with pytest.raises(ShapeError, match=r"base0: expected shape \(3, 2\), got \(3,\)"):
+        p.theta(np.zeros(3), *ok[1:])
+    theta = p.theta(*ok)
+    with pytest.raises(ShapeError, match=r"theta: expected shape \(44,\), got \(43,\)"):
+        p.vectors(theta[:-1])
+    with pytest.raises(ShapeError, match=r"x: expected shape \(32,\), got \(31,\)"):
+        p.objective(np.zeros(31), theta)
+    with pytest.raises(ShapeError, match=r"yaw: expected shape \(8,\), got \(7,\)"):
+        p.turned(np.zeros(7))
+    with pytest.raises(ValueError):  # ShapeError is a ValueError too
+        p.first_jerks(np.zeros(5))
