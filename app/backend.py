@@ -84,6 +84,9 @@ MIN_PERIOD = 0.02
 DASHBOARD_PATH = Scenario.named(LOOP_SCENARIO).path.to_config()
 #: Sim speeds accepted (times real time).
 SIM_SPEED_RANGE = (0.05, 8.0)
+#: Where clicks may put waypoints: the floor grid the scene draws, (x_min, x_max, y_min,
+#: y_max) in m. A click near the horizon would otherwise land tens of metres away.
+DRAW_AREA = (-4.75, 7.25, -5.0, 7.0)
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 _PLOT_COLUMNS = (
@@ -115,6 +118,18 @@ def ground_point(
     t = -oz / dz
     point = np.array([ray_origin[0] + t * ray_direction[0], ray_origin[1] + t * ray_direction[1]])
     return point if np.isfinite(point).all() else None
+
+
+def draw_refusal(point: np.ndarray | None) -> str:
+    """Why a click's ground point cannot be a waypoint ("" if it can)."""
+    x0, x1, y0, y1 = DRAW_AREA
+    area = f"x {x0:g} to {x1:g} m, y {y0:g} to {y1:g} m (the floor grid)"
+    if point is None:
+        return f"That click missed the floor (the sky): click on the grid, {area}."
+    x, y = float(point[0]), float(point[1])
+    if not (x0 <= x <= x1 and y0 <= y <= y1):
+        return f"({x:.1f}, {y:.1f}) m is outside the drawing area: {area}."
+    return ""
 
 
 # ----------------------------------------------------------------------------- snapshot
@@ -631,6 +646,7 @@ class Session:
         self._rtf: deque[tuple[float, float]] = deque(maxlen=RTF_SAMPLES)
         self._interval = config.controller.period
         self._listeners: list[Callable[[Snapshot], None]] = []
+        self._published_run_state: tuple[bool, float] = (playing, 1.0)
         self._publish(advanced=False)
 
     # ----------------------------------------------------------------- validation
@@ -797,6 +813,15 @@ class Session:
         start = [float(v) for v in snap.main.reference]
         return self._path_change(
             lambda p: {"waypoints": [start], "speed": p.speed, "closed": False}
+        )
+
+    def start_path(self, xy: np.ndarray | tuple[float, float]) -> PathConfig:
+        """A new open path from the main robot's reference point to ``xy`` (the first click
+        of draw mode)."""
+        start = [float(v) for v in self.snapshot().main.reference]
+        point = [float(xy[0]), float(xy[1])]
+        return self._path_change(
+            lambda p: {"waypoints": [start, point], "speed": p.speed, "closed": False}
         )
 
     def _command(self, *command: Any) -> None:
@@ -1012,7 +1037,18 @@ class Session:
         steps, self._step_requests = self._step_requests, 0
         for _ in range(steps):
             self._advance()
-        return changed or steps > 0
+        return changed or steps > 0 or self._run_state_changed()
+
+    def _run_state_changed(self) -> bool:
+        """Whether play/pause or the sim speed changed since the last publication: then the
+        page must show it at once (the loop publishes), and the real-time factor starts a new
+        window (a paused stretch, or another speed, must not count in it)."""
+        with self._lock:
+            state = (self._playing, self._sim_speed)
+        if state == self._published_run_state:
+            return False
+        self._rtf.clear()
+        return True
 
     def _apply_pending(self) -> bool:
         """Apply the desired configuration and the queued commands (loop thread). Returns
@@ -1171,6 +1207,7 @@ class Session:
         self._discontinuity = False
         with self._lock:
             self._seq += 1
+            self._published_run_state = (self._playing, self._sim_speed)
             snap = Snapshot(
                 seq=self._seq,
                 config_version=self._applied_version,

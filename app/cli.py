@@ -23,6 +23,9 @@ from pepper_mpc.presets import DEFAULT_PRESETS_DIR
 
 #: Frame rate of the scene (Hz).
 FRAME_RATE = 30.0
+#: The first camera, relative to the robot's base (m): where it is and what it looks at.
+CAMERA_OFFSET = (0.85, -1.5, 1.45)
+CAMERA_LOOK = (-0.2, 0.2, 0.4)
 
 #: Shortest rest between two frames (s), even when late.
 MIN_FRAME_REST = 0.005
@@ -147,6 +150,7 @@ class Dashboard:
         token: str | None = None,
     ) -> None:
         from .backend import Session
+        from .page import serving_page
         from .panel import Panel
         from .presets import PresetStore
         from .scene import Scene
@@ -158,14 +162,18 @@ class Dashboard:
             self.session.load_scenario(scenario)
             self.session.apply_pending()
         self.guard = Guard(host, allowed_hosts, token)
-        self.server = make_server(self.guard, port)
+        with serving_page():  # viser's page with the dashboard's script (app/page.py)
+            self.server = make_server(self.guard, port)
         self.scene = Scene(self.server)
         self.panel = Panel(
             self.server, self.session, self.store, see_through=self.scene.robot.see_through
         )
+        # The first view: the robot close, from its front right, as in the README's
+        # picture; the page's follow-robot camera then keeps it in view.
+        bx, by = self.session.snapshot().main.pose.base
         camera = self.server.initial_camera
-        camera.position = (-1.3, -2.6, 2.6)
-        camera.look_at = (1.3, 1.1, 0.2)
+        camera.position = (bx + CAMERA_OFFSET[0], by + CAMERA_OFFSET[1], CAMERA_OFFSET[2])
+        camera.look_at = (bx + CAMERA_LOOK[0], by + CAMERA_LOOK[1], CAMERA_LOOK[2])
         camera.up = (0.0, 0.0, 1.0)
         self.frames = 0
         self.frame_errors = 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,11 +29,14 @@ from pepper_mpc.sim import SIMULATORS
 from pepper_mpc.solvers import available_backends
 
 from .backend import (
+    DRAW_AREA,
     Session,
     Snapshot,
+    draw_refusal,
     ground_point,
     scenario_names,
 )
+from .page import FOLLOW_LABEL
 from .presets import SHIPPED_SUFFIX, PresetExistsError, PresetStore, validate_name
 from .security import escape_markdown, send_download
 
@@ -40,6 +44,16 @@ from .security import escape_markdown, send_download
 MAX_GIZMOS = 40
 #: Plot refresh period (s).
 PLOT_PERIOD = 0.2
+#: How long a message stays when nothing replaces or clears it (s): a success, a refusal.
+MESSAGE_SECONDS = (8.0, 30.0)
+#: Width of the message window (px).
+MESSAGE_WIDTH = 380
+#: Shown under the draw-mode box while it is ticked.
+DRAW_HINT = (
+    "**Drawing:** the first click on the floor starts a new path from the robot's reference "
+    "point (tick *extend* to add to the current path instead); each click adds a waypoint. "
+    "Area: x {:g} to {:g} m, y {:g} to {:g} m (the floor grid)."
+).format(*DRAW_AREA)
 
 
 @dataclass(frozen=True)
@@ -278,15 +292,21 @@ ADVANCED = [
 _SYNC = threading.local()
 
 
-def _notify(event: Any, title: str, body: str, error: bool) -> None:
-    client = getattr(event, "client", None)
-    if client is not None:
-        client.add_notification(
-            title,
-            body,
-            auto_close_seconds=6.0 if not error else 10.0,
-            color="red" if error else "green",
-        )
+@dataclass(frozen=True)
+class Message:
+    """The one message the page shows: what was done or refused, and about what.
+
+    ``key`` names what it is about (a configuration key such as ``controller.horizon``,
+    ``preset``, ``upload``, ``draw``, ``loop``, ``fall``); ``since`` is ``time.monotonic()``.
+    """
+
+    text: str
+    error: bool
+    key: str
+    since: float
+
+    def markdown(self) -> str:
+        return ("**Error:** " if self.error else "") + escape_markdown(self.text)
 
 
 class _Bound:
@@ -353,8 +373,10 @@ class _Bound:
         try:
             self.panel.session.update_config({f.section: {f.key: value}}, ghost=self.ghost)
         except PepperMPCError as exc:
-            self.panel.say(f"Refused: {exc}", error=True, event=event)
+            self.panel.say(str(exc), error=True, key=f"{f.section}.{f.key}")
             self.sync(self._config())
+            return
+        self.panel.accepted()
 
     def sync(self, config: Config | None) -> None:
         """Show ``config``. A value outside a slider's range shows at the slider's end and
@@ -391,9 +413,23 @@ class Panel:
         gui.configure_theme(
             control_width="medium", show_share_button=False, brand_color=(40, 110, 220)
         )
+        # The main panel docked right and the plots docked left: the 3D view is the space
+        # between them (not under a floating panel), and each dock folds to a rail.
+        gui.main_panel.dock_right()
         gui.add_markdown("**Pepper MPC** · Lafaye, Gouaillier, Wieber (Humanoids 2014)")
+        # The one place for messages (what was done, what was refused and why): a small
+        # window over the 3D view's bottom-left corner, shown while there is a message, so
+        # that it is in sight whichever folder the panel is scrolled to.
+        self.message_panel = gui.add_panel(visible=False)
+        with self.message_panel.add_tab("Message", viser.Icon.MESSAGE):
+            self.message = gui.add_markdown("")
+        self.message_panel.float(x=15, y=-15, width=MESSAGE_WIDTH)
+        self._message: Message | None = None
+        self._message_lock = threading.Lock()
+        self._loop_message = ""
         self.status = gui.add_markdown("starting...")
         self._last_status = ""
+        self._status_seq: tuple = ()
         self._config_seen: Config | None = None
         self._ghost_seen: Config | None = None
         self._last_plot = 0.0
@@ -404,7 +440,11 @@ class Panel:
         self._fallen = False
 
         with gui.add_folder("Run"):
-            self.play = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+            playing = session.playing
+            self.play = gui.add_button(
+                "Pause" if playing else "Play",
+                icon=viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY,
+            )
             self.play.on_click(self._toggle_play)
             row = gui.add_button_group("Period", ("Step", "Reset"))
             row.on_click(self._run_button)
@@ -432,6 +472,11 @@ class Panel:
             )
             self.scenario_go = gui.add_button("Load scenario (restarts)")
             self.scenario_go.on_click(self._load_scenario)
+            self.follow = gui.add_checkbox(
+                FOLLOW_LABEL,
+                True,
+                hint="the camera moves with the robot (drag to orbit around it)",
+            )
             self.see_through = gui.add_checkbox(
                 "see-through robot",
                 False,
@@ -465,15 +510,19 @@ class Panel:
                 "Upload YAML", icon=viser.Icon.UPLOAD, mime_type=".yaml,.yml,text/yaml"
             )
             self.upload.on_upload(self._upload_preset)
-            self.message = gui.add_markdown("")
 
         with gui.add_folder("Draw path"):
             self.draw_mode = gui.add_checkbox(
                 "draw mode (click the ground)",
                 False,
-                hint="each click on the ground adds a waypoint",
+                hint="the first click starts a new path from the reference point",
             )
             self.draw_mode.on_update(self._draw_mode_changed)
+            self.extend = gui.add_checkbox(
+                "extend", False, hint="clicks add to the current path instead"
+            )
+            self.draw_hint = gui.add_markdown(DRAW_HINT, visible=False)
+            self._draw_fresh = False  # the next click starts a new path
             self.drag_mode = gui.add_checkbox(
                 "drag waypoints", False, hint="a gizmo on each waypoint"
             )
@@ -506,10 +555,39 @@ class Panel:
 
     # ----------------------------------------------------------------- messages
 
-    def say(self, text: str, error: bool = False, event: Any = None) -> None:
-        """Show ``text`` under the presets (every tab) and notify the client that acted."""
-        self.message.content = ("**Error:** " if error else "") + escape_markdown(text)
-        _notify(event, "Refused" if error else "Done", text, error)
+    def say(self, text: str, error: bool = False, event: Any = None, key: str = "") -> None:
+        """Show ``text`` in the message line (the one place for messages, every tab); it
+        replaces the message before it. ``event`` is accepted for the callbacks' sake."""
+        with self._message_lock:
+            self._message = Message(text, error, key, time.monotonic())
+            self.message.content = self._message.markdown()
+            self.message_panel.visible = True
+
+    def clear_message(self, key: str | None = None) -> None:
+        """Clear the message (only if it is about ``key``, when given)."""
+        with self._message_lock:
+            if self._message is not None and key in (None, self._message.key):
+                self._message = None
+                self.message.content = ""
+                self.message_panel.visible = False
+
+    def accepted(self) -> None:
+        """A change went through: a refusal shown before it no longer applies."""
+        with self._message_lock:
+            m = self._message
+        if m is not None and m.error and m.key not in ("loop", "fall"):
+            self.clear_message(m.key)
+
+    def _age_message(self, now: float) -> None:
+        with self._message_lock:
+            m = self._message
+        if m is not None and m.key != "fall" and now - m.since > MESSAGE_SECONDS[m.error]:
+            self.clear_message(m.key)
+
+    @property
+    def current_message(self) -> Message | None:
+        with self._message_lock:
+            return self._message
 
     # ----------------------------------------------------------------- run
 
@@ -530,7 +608,9 @@ class Panel:
         try:
             self.session.set_sim_speed(float(2.0**self.sim_speed.value))
         except PepperMPCError as exc:
-            self.say(str(exc), True, event)
+            self.say(str(exc), True, event, key="sim speed")
+            return
+        self.accepted()
 
     def _path_speed(self) -> float:
         path = self.session.desired_config().path
@@ -544,7 +624,9 @@ class Panel:
         try:
             self.session.set_speed(float(self.speed.value))
         except PepperMPCError as exc:
-            self.say(str(exc), True, event)
+            self.say(str(exc), True, event, key="path.speed")
+            return
+        self.accepted()
 
     def _load_scenario(self, event: Any) -> None:
         try:
@@ -561,7 +643,13 @@ class Panel:
                 float(self.push_time.value),
             )
         except PepperMPCError as exc:
-            self.say(str(exc), True, event)
+            self.say(str(exc), True, event, key="push")
+            return
+        self.say(
+            f"Pushed: {self.push_force.value:g} N toward {self.push_dir.value:g} deg "
+            f"for {self.push_time.value:g} s",
+            key="push",
+        )
 
     # ----------------------------------------------------------------- presets
 
@@ -618,7 +706,8 @@ class Panel:
             self.say(f"cannot write {exc.filename}: {exc.strerror}", True, event)
             return
         self._refresh_presets(select=name)
-        self.say(f"Saved preset {name!r} to {path}", event=event)
+        self.session.preset = name
+        self.say(f"Saved preset {name!r} to {path}", event=event, key="preset")
 
     def _confirm_overwrite(self, event: Any, name: str, config: Config) -> None:
         client = getattr(event, "client", None)
@@ -636,7 +725,8 @@ class Panel:
             def _(e: Any) -> None:
                 try:
                     path = self.store.save(name, config, overwrite=True)
-                    self.say(f"Overwrote preset {name!r} ({path})", event=e)
+                    self.session.preset = name
+                    self.say(f"Overwrote preset {name!r} ({path})", event=e, key="preset")
                 except (PepperMPCError, OSError) as exc:
                     self.say(str(exc), True, e)
                 modal.close()
@@ -647,10 +737,11 @@ class Panel:
                 modal.close()
 
     def _download_preset(self, event: Any) -> None:
+        """The current settings as YAML, named after the preset last loaded, uploaded or
+        saved (what they came from)."""
         config = self.session.desired_config()
-        name = self.preset_name.value
         try:
-            name = validate_name(name)
+            name = validate_name(self.session.preset)
         except ConfigError:
             name = "preset"
         target = event.client if event.client is not None else self.server
@@ -662,37 +753,59 @@ class Panel:
     def _upload_preset(self, event: Any) -> None:
         upload = self.upload.value
         try:
-            config = self.store.parse_upload(upload.name, upload.content)
-            self.session.set_config(config)
-        except PepperMPCError as exc:
-            self.say(str(exc), True, event)
-            return
-        try:
-            self.preset_name.value = validate_name(upload.name)
+            name = validate_name(upload.name)
         except ConfigError:
-            self.preset_name.value = "uploaded"
-        self.say(f"Loaded {upload.name!r}: save it to keep it", event=event)
+            name = "uploaded"
+        try:
+            config = self.store.parse_upload(upload.name, upload.content)
+            self.session.set_config(config, preset=name)
+        except PepperMPCError as exc:
+            self.say(str(exc), True, event, key="upload")
+            return
+        self.preset_name.value = name
+        self.say(f"Loaded {upload.name!r}: save it to keep it", event=event, key="upload")
 
     # ----------------------------------------------------------------- path
 
     def _draw_mode_changed(self, event: Any) -> None:
         scene = self.server.scene
-        if self.draw_mode.value and self._draw_callback is None:
+        on = bool(self.draw_mode.value)
+        self.draw_hint.visible = on
+        if on and self._draw_callback is None:
+            self._draw_fresh = True
 
             @scene.on_click()
             def _(click: Any) -> None:
-                point = ground_point(click.ray_origin, click.ray_direction)
-                if point is None:
-                    return
-                try:
-                    self.session.add_waypoint(point)
-                except PepperMPCError as exc:
-                    self.say(str(exc), True, click)
+                self._draw_click(ground_point(click.ray_origin, click.ray_direction))
 
             self._draw_callback = _
-        elif not self.draw_mode.value and self._draw_callback is not None:
+        elif not on and self._draw_callback is not None:
             scene.remove_click_callback(self._draw_callback)
             self._draw_callback = None
+            self.clear_message("draw")
+
+    def _draw_click(self, point: np.ndarray | None) -> None:
+        """A click in draw mode: refused off the drawing area; the first one starts a new
+        path from the reference point unless *extend* is ticked."""
+        why = draw_refusal(point)
+        if why:
+            self.say(why, True, key="draw")
+            return
+        assert point is not None
+        try:
+            if self._draw_fresh and not self.extend.value:
+                self.session.start_path(point)
+                self.say(
+                    f"New path from the reference point to ({point[0]:.2f}, {point[1]:.2f}) m",
+                    key="draw",
+                )
+            else:
+                self.session.add_waypoint(point)
+                self.say(f"Waypoint added at ({point[0]:.2f}, {point[1]:.2f}) m", key="draw")
+        except PepperMPCError as exc:
+            self.say(str(exc), True, key="draw")
+            return
+        self._draw_fresh = False
 
     def _path_button(self, event: Any) -> None:
         action = event.target.value
@@ -828,14 +941,17 @@ class Panel:
         fallen = snap.main.fallen or (snap.ghost is not None and snap.ghost.fallen)
         if fallen and not self._fallen:
             who = "The robot" if snap.main.fallen else "The ghost robot"
-            for client in self.server.get_clients().values():
-                client.add_notification(
-                    f"{who} fell",
-                    f"at t = {snap.time:.1f} s: reset to continue",
-                    color="red",
-                    auto_close_seconds=10.0,
-                )
+            self.say(f"{who} fell at t = {snap.time:.1f} s: Reset to continue.", True, key="fall")
+        elif self._fallen and not fallen:
+            self.clear_message("fall")
         self._fallen = fallen
+        if snap.message != self._loop_message:  # the loop's word on a change it applied
+            self._loop_message = snap.message
+            if snap.message:
+                self.say(snap.message, True, key="loop")
+            else:
+                self.clear_message("loop")
+        self._age_message(now)
         label = "Pause" if snap.playing else "Play"
         if self.play.label != label:
             self.play.label = label
@@ -843,12 +959,18 @@ class Panel:
         if config.path is not self._path_seen:
             self._path_seen = config.path
             self._rebuild_gizmos()
-        if now - self._last_plot >= PLOT_PERIOD:
-            self._last_plot = now
+        stepped = not snap.playing and snap.seq
+        run_state = (snap.playing, snap.sim_speed, snap.config_version, stepped)
+        if now - self._last_plot >= PLOT_PERIOD or run_state != self._status_seq:
+            # The status line shows a pause, a speed, a change or a step at once; otherwise
+            # it is refreshed with the plots, at most every PLOT_PERIOD.
+            self._status_seq = run_state
             text = status_markdown(snap, config)
             if text != self._last_status:
                 self._last_status = text
                 self.status.content = text
+        if now - self._last_plot >= PLOT_PERIOD:
+            self._last_plot = now
             self._plots.update(snap)
 
 
@@ -893,14 +1015,13 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
     )
     state = "playing" if snap.playing else "paused"
     fall = "\n\n**The robot has fallen.** Reset to continue." if snap.main.fallen else ""
-    rtf = f"{n.get('rtf', 0.0):.2f}" if snap.playing else "-"
+    rtf = f"{n.get('rtf', 0.0):.2f}" if snap.playing and n.get("rtf", 0.0) > 0 else "-"
     return (
         f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
         f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
         f"{weights}\n\n"
         + "\n".join(rows)
         + fall
-        + (f"\n\n{escape_markdown(snap.message)}" if snap.message else "")
         + (f"\n\n{escape_markdown(snap.lag)}" if snap.lag else "")
     )
 

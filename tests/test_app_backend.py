@@ -16,10 +16,12 @@ import pytest
 
 from app.backend import (
     DASHBOARD_PATH,
+    DRAW_AREA,
     HISTORY_ROWS,
     TRAIL_POINTS,
     Pose,
     Session,
+    draw_refusal,
     ground_point,
 )
 from pepper_mpc.config import Config, PathConfig, default_config, resolve_preset
@@ -225,6 +227,73 @@ def test_pause_step_reset() -> None:
         session.stop()
     with pytest.raises(ConfigError):
         session.set_sim_speed(100.0)
+
+
+def test_pause_and_speed_are_published_at_once() -> None:
+    """Play/pause and the sim speed reach the snapshot (what the page shows) without a
+    period having to run (issue 13: the page said 'playing' for 8-20 s after Pause)."""
+    session = _session()
+    session.play()
+    session.apply_pending()
+    assert session.snapshot().playing and session.snapshot().time == 0.0
+    session.pause()
+    session.apply_pending()
+    assert not session.snapshot().playing
+    session.set_sim_speed(2.0)
+    session.apply_pending()
+    assert session.snapshot().sim_speed == 2.0 and session.snapshot().time == 0.0
+
+
+def _wait_until(predicate, timeout: float = 30.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not predicate():
+        time.sleep(0.01)
+    return predicate()
+
+
+def test_paused_time_is_not_in_the_real_time_factor() -> None:
+    """The factor's window restarts on resume: every wall sample is after the resume (before:
+    0.35 at 1x after a pause, the paused seconds counted)."""
+    session = _session(path=DASHBOARD_PATH)
+    session.set_sim_speed(2.0)
+    session.start()
+    try:
+        session.play()
+        assert _wait_until(lambda: session.snapshot().time >= 0.5)
+        session.pause()
+        assert _wait_until(lambda: not session.snapshot().playing)
+        time.sleep(1.0)
+        resumed = time.monotonic()
+        t0 = session.snapshot().time
+        session.play()
+        assert _wait_until(lambda: session.snapshot().time >= t0 + 0.5)
+        samples = list(session._rtf)
+        assert len(samples) >= 2 and min(w for w, _ in samples) >= resumed
+    finally:
+        session.stop()
+
+
+def test_drawing_is_bounded_to_the_floor_grid() -> None:
+    x0, x1, y0, y1 = DRAW_AREA
+    assert draw_refusal(np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])) == ""
+    assert "outside the drawing area" in draw_refusal(np.array([18.0, 0.0]))
+    assert "outside the drawing area" in draw_refusal(np.array([0.0, y0 - 0.01]))
+    assert "missed the floor" in draw_refusal(None)
+    # A ray toward the horizon meets the floor far away: refused; one into the sky misses.
+    far = ground_point((0.0, 0.0, 1.5), (1.0, 0.0, -0.08))
+    assert far is not None and far[0] > 18 and draw_refusal(far)
+    assert ground_point((0.0, 0.0, 1.5), (1.0, 0.0, 0.1)) is None
+
+
+def test_start_path_begins_at_the_reference_point() -> None:
+    session = _session(path=DASHBOARD_PATH)
+    for _ in range(10):
+        session.step_once()
+    reference = np.array(session.snapshot().main.reference)
+    path = session.start_path((1.0, 1.5))
+    assert not path.closed and len(path.waypoints) == 2
+    np.testing.assert_allclose(path.waypoints[0], reference, atol=1e-12)
+    np.testing.assert_allclose(path.waypoints[1], (1.0, 1.5))
 
 
 def test_snapshot_shapes_come_from_geometry() -> None:
