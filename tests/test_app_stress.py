@@ -75,13 +75,14 @@ def _open_page(browser, url: str, downloads: bool = False):
     )
     page = context.new_page()
     page.goto(url)
+    # 60 s as in test_app_browser.py: a loaded machine renders WebGL in software.
     page.wait_for_function(
-        "() => !document.body.innerText.includes('Connecting...')", timeout=30_000
+        "() => !document.body.innerText.includes('Connecting...')", timeout=60_000
     )
     page.wait_for_function(
         "() => window.__viserMutable && "
         "window.__viserMutable.nodeRefFromName['/robot'] !== undefined",
-        timeout=30_000,
+        timeout=60_000,
     )
     return page
 
@@ -868,7 +869,7 @@ def test_a_browser_session_writes_only_inside_the_presets_folder(browser, tmp_pa
         "0",
         "--paused",
         "--max-seconds",
-        "40",
+        "180",  # a bound only: the test stops it with Ctrl-C (40 s ran out under load)
     ]
     env = dict(
         os.environ,
