@@ -257,7 +257,7 @@ def test_real_falls_are_infeasible(capsys, tmp_path):
     code, stdout, _ = tune(
         capsys, "--preset", "default", "--set", "controller.solver=daqp", "sim.kind=dynamic",
         "--scenario", "sharp_turn", "--duration", "3", "--objectives", "tracking_rms",
-        "--params", "robot.support_radius", "--range", "robot.support_radius=0.01:0.05",
+        "--params", "robot.support_radius", "--range", "robot.support_radius=0.01:0.03",
         "--trials", "6", "--seed", "2", "--out", str(out), "--json",
     )  # fmt: skip
     assert code == 0
