@@ -168,6 +168,15 @@ class Dashboard:
         self.panel = Panel(
             self.server, self.session, self.store, see_through=self.scene.robot.see_through
         )
+        from .tune_panel import attach_tune  # the Tune folder (issue 16), with Optuna only
+
+        self.tune = attach_tune(
+            self.server.gui,
+            self.session,
+            self.store,
+            Path(presets_dir).expanduser().parent / "tune",
+            self.panel.say,
+        )
         # The first view: the robot close, from its front right, as in the README's
         # picture; the page's follow-robot camera then keeps it in view.
         bx, by = self.session.snapshot().main.pose.base
@@ -192,6 +201,8 @@ class Dashboard:
         now = time.monotonic()
         snap = self.session.frame(now)
         self.panel.sync(snap, now)
+        if self.tune is not None:
+            self.tune.sync()
         self.scene.draw(snap)
         self.frames += 1
 
@@ -228,6 +239,8 @@ class Dashboard:
         self._stop_frames.set()
         if self._frame_thread is not None:
             self._frame_thread.join(5)
+        if self.tune is not None:
+            self.tune.job.stop()  # its worker processes
         self.session.stop()
         self.server.stop()
 
