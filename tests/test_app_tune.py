@@ -110,6 +110,11 @@ def test_tune_folder_in_the_browser(browser, tmp_path: Path) -> None:
                 dash.session.main.controller.config.weights.alpha1 == point.params["weights.alpha1"]
             )
         )
+        # Apply to ghost: compare mode starts with the candidate
+        page.get_by_role("button", name="Apply to ghost", exact=True).click()
+        ghost = lambda: dash.session.desired_ghost()[0]  # noqa: E731
+        assert _wait(lambda: ghost() is not None)
+        assert ghost().weights.alpha3 == point.params["weights.alpha3"]
     finally:
         context.close()
         dash.stop()
