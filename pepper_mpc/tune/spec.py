@@ -25,11 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from .. import Scenario  # (the package keeps this name where the scenarios live)
 from ..config import SECTIONS, Config, config_from_dict, config_to_dict, parse_float
 from ..errors import ConfigError
+from ..files import read_regular_file
 from ..metrics import Metrics
 from ..runner import simulate
+from ..scenarios import MAX_PATH_FILE_BYTES, Scenario
 
 #: Default range of the weights alpha_1..alpha_4 (log scale), narrowed by their validation.
 WEIGHT_RANGE = (1e-3, 1e6)
@@ -227,9 +228,15 @@ def parse_sources(items: list[tuple[str, str]], duration: float | None) -> tuple
             scenario = Scenario.named(value)
             text, suffix, name = "", "", value
         else:
-            scenario = Scenario.from_file(value)
-            text = Path(value).read_text(encoding="utf-8")
+            Scenario.from_file(value)  # its errors name the user's file
+            raw = read_regular_file(value, MAX_PATH_FILE_BYTES)
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ConfigError("not UTF-8 text", "", value) from None
             suffix, name = (Path(value).suffix or ".yaml"), Path(value).stem
+            # The text read once is what the study stores and every trial parses.
+            scenario = load_scenarios((Source("path", name, name, 0.0, text, suffix),))[0]
         label, n = name, 2
         while label in labels:
             label, n = f"{name}_{n}", n + 1
