@@ -488,6 +488,7 @@ class Lane:
             "margin_d": shapes["margin_d"],
             "status": self.plan.status,
             "solver_status": self.plan.solver_status,
+            "formulation": self.controller.formulation,  # dense | sparse (controller.formulation)
             "failures": self.failures,
             "errors": self.errors,
             "error": self.error,

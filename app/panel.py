@@ -164,7 +164,7 @@ CONTROLLER = [
         "horizon N",
         "int",
         2,
-        100,
+        200,
         1,
         hint="samples in the horizon (the QP is rebuilt between periods)",
     ),
@@ -1002,6 +1002,7 @@ def status_markdown(snap: Snapshot, config: Config) -> str:
     )
     row("CoP margin to D (mm)", lambda n: f"{n['margin_d'] * 1000:.0f}")
     row("QP status", lambda n: n["status"] + (" FALLEN" if n["fallen"] else ""))
+    row("QP form", lambda n: n.get("formulation", ""))
     row(
         "QP failures",
         lambda n: f"{n['failures']}" + (f" ({n['errors']} errors)" if n["errors"] else ""),

@@ -28,6 +28,8 @@ controller:
   feedback: position     # position (measured positions, predicted rates) | full (README)
   wheel_lag_compensation: 0.0   # s: feed-forward (v + tau a) / (1 - e) of the wheel loop; off
   wheel_gain_compensation: 0.0  # fraction e of that feed-forward; off
+  formulation: auto      # dense | sparse | auto: the QP's form (README, "Long horizons");
+                         # auto: sparse with piqp from N = 21 on; daqp is always dense
 limits:
   base_velocity: 1.4     # m/s: Pepper's maximum for short periods (paper, Sec. I)
   base_acceleration: 1.7 # m/s^2: same

@@ -66,6 +66,14 @@ from .solvers import PiqpBackend
 
 SCENARIO = "sharp_turn"
 HORIZONS = (10, 20, 40, 80)
+#: The N-table of the two forms of the QP (issue 15); ``--quick`` runs the first three.
+FORM_HORIZONS = (10, 20, 40, 80, 100, 150, 200)
+#: (key, solver, controller.formulation) of the N-table's columns.
+FORMS = (
+    ("piqp_dense", "piqp", "dense"),
+    ("piqp_sparse", "piqp", "sparse"),
+    ("daqp_dense", "daqp", "dense"),
+)
 
 #: Targets of issue 6: (key, description, unit, limit, kind); a ``max`` target is met by a
 #: value at most the limit, a ``min`` target (throughput, speed-up) by one at least it.
@@ -296,7 +304,7 @@ class _VariantPlanner:
 
 
 def closed_loop(
-    variant: Variant, config: Config, scenario: Scenario
+    variant: Variant, config: Config, scenario: Scenario, periods: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """One closed-loop run of ``variant`` on the kinematic plant (a ClosedLoop, time cursor).
 
@@ -306,7 +314,7 @@ def closed_loop(
         this thread (what the period costs when other processes share the cores).
     """
     T = config.controller.period
-    periods = int(round(scenario.duration / T)) + 1
+    periods = min(periods or 10**9, int(round(scenario.duration / T)) + 1)
     kinematic = dataclasses.replace(config, sim=dataclasses.replace(config.sim, kind="kinematic"))
     planner = _VariantPlanner(variant)
     loop = ClosedLoop(
@@ -400,6 +408,51 @@ def measure_horizons(config: Config, scenario: Scenario, rounds: int) -> dict[st
             }
         out[str(N)] = row
     return out
+
+
+def _exponent(horizons: list[int], values: list[float]) -> float:
+    """Least-squares slope of log(value) against log(N): cost ~ N^slope."""
+    return float(np.polyfit(np.log(horizons), np.log(values), 1)[0])
+
+
+def measure_formulations(
+    config: Config, scenario: Scenario, horizons: tuple[int, ...], periods: int | None
+) -> dict[str, Any]:
+    """Per-period cost (wall and thread CPU time, shortcut on) of the dense and the sparse
+    QP with piqp and of the dense QP with daqp, for each N, with the fitted growth exponent.
+
+    Every form runs the scenario closed loop on its own (one round; ``periods`` caps the
+    periods per run, so that the dense piqp at N = 200, about 0.6 s a period, stays short).
+    """
+    have_daqp = importlib.util.find_spec("daqp") is not None
+    forms = [f for f in FORMS if f[1] != "daqp" or have_daqp]
+    per_n: dict[str, Any] = {}
+    for N in horizons:
+        row: dict[str, Any] = {}
+        for key, solver, form in forms:
+            cfg = with_overrides(
+                config, [f"controller.horizon={N}", f"controller.formulation={form}"]
+            )
+            v = ControllerVariant(cfg, solver, True)
+            assert v.controller.formulation == form
+            t = closed_loop(v, cfg, scenario, periods)[1]
+            row[key] = {
+                **_stats(t[:, 0]),
+                "cpu": _stats(t[:, 3]),
+                "shortcut_share": v.shortcuts / len(t),
+                "failures": v.failures,
+                "periods": len(t),
+            }
+        per_n[str(N)] = row
+    exponents: dict[str, Any] = {}
+    for key, _solver, _form in forms:
+        medians = [per_n[str(N)][key]["median"] for N in horizons]
+        cpu = [per_n[str(N)][key]["cpu"]["median"] for N in horizons]
+        exponents[key] = {
+            "wall": _exponent(list(horizons), medians),
+            "cpu": _exponent(list(horizons), cpu),
+        }
+    return {"per_N": per_n, "exponent": exponents, "periods_cap": periods}
 
 
 def measure_throughput(config: Config, scenario: Scenario, rounds: int) -> dict[str, Any]:
@@ -584,7 +637,10 @@ def targets(result: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def measure(
-    quick: bool = False, config: Config | None = None, progress: Callable[[str], None] | None = None
+    quick: bool = False,
+    config: Config | None = None,
+    progress: Callable[[str], None] | None = None,
+    form_periods: int | None = None,
 ) -> dict[str, Any]:
     """Every measurement of the bench; the JSON written by ``--json``."""
     plan = Effort.of(quick)
@@ -615,6 +671,10 @@ def measure(
     result["throughput"] = measure_throughput(config, scenario, plan.throughput_rounds)
     say("horizons")
     result["horizons"] = measure_horizons(config, scenario, plan.horizon_rounds)
+    say("dense and sparse QP against N")
+    result["formulations"] = measure_formulations(
+        config, scenario, FORM_HORIZONS[:3] if quick else FORM_HORIZONS, form_periods
+    )
     say("weight and horizon changes")
     result["changes"] = measure_changes(config, scenario, plan.change_repeats)
     say("weight and horizon changes, BLAS single-threaded (subprocess)")
@@ -744,6 +804,7 @@ def format_table(result: dict[str, Any]) -> str:
                 f"| {_fmt(e['build_first_period'], 2)} "
                 + other("horizon_change_ms", solver, N, "build")
             )
+    lines += ["", format_formulations(result["formulations"])]
     imp = result["import"]
     lines += [
         "",
@@ -764,6 +825,34 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def format_formulations(forms: dict[str, Any]) -> str:
+    """The N-table of the dense and sparse QP (markdown)."""
+    per_n = forms["per_N"]
+    keys = list(next(iter(per_n.values())))
+    cap = forms.get("periods_cap")
+    lines = [
+        "Per-period cost against N (closed loop, shortcut on; wall median / p99, then "
+        "thread CPU median / p99, ms" + (f"; first {cap} periods" if cap else "") + "):",
+        "",
+        "| N | " + " | ".join(keys) + " |",
+        "|---|" + "---|" * len(keys),
+    ]
+    for N, row in per_n.items():
+        cells = [
+            f"{row[k]['median'] / 1e3:.2f} / {row[k]['p99'] / 1e3:.2f} "
+            f"(cpu {row[k]['cpu']['median'] / 1e3:.2f} / {row[k]['cpu']['p99'] / 1e3:.2f})"
+            for k in keys
+        ]
+        lines.append(f"| {N} | " + " | ".join(cells) + " |")
+    exps = forms["exponent"]
+    lines.append(
+        "| exponent (wall; cpu) | "
+        + " | ".join(f"{exps[k]['wall']:.2f}; {exps[k]['cpu']:.2f}" for k in keys)
+        + " |"
+    )
+    return "\n".join(lines)
+
+
 def _fmt_small(value: float) -> str:
     return f"{value:.1e}" if value else "0"
 
@@ -776,6 +865,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quick", action="store_true", help="a short run (CI): fewer rounds and repetitions"
     )
     parser.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    parser.add_argument(
+        "--forms",
+        action="store_true",
+        help="only the N-table of the dense and the sparse QP (N = 10 .. 200)",
+    )
+    parser.add_argument(
+        "--form-periods",
+        type=int,
+        default=None,
+        metavar="K",
+        help="periods per run of the N-table (default: the whole scenario)",
+    )
 
 
 #: What each optional package of the bench adds, and the command that installs it.
@@ -807,8 +908,17 @@ def run(args: argparse.Namespace) -> int:
         folder = Path(args.json).parent
         if not folder.is_dir():  # say so before a minute of measuring, not after
             raise ConfigError(f"folder {str(folder)!r} does not exist", "--json")
-    result = measure(quick=args.quick, progress=progress)
-    print(format_table(result))
+    if args.forms:
+        progress("dense and sparse QP against N")
+        horizons = FORM_HORIZONS[:3] if args.quick else FORM_HORIZONS
+        forms = measure_formulations(
+            default_config(), Scenario.named(SCENARIO), horizons, args.form_periods
+        )
+        result = {"formulations": forms, "meta": {"versions": _versions()}}
+        print(format_formulations(forms))
+    else:
+        result = measure(quick=args.quick, progress=progress, form_periods=args.form_periods)
+        print(format_table(result))
     for hint in install_hints():
         print(f"\n{hint}")
     if args.json:

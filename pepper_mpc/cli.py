@@ -177,11 +177,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {exc}") from None
     for warning in setting_warnings(config, scenario, args.set):
         print(f"pepper-mpc: warning: {warning}", file=sys.stderr)
+    from .sparse import resolved_formulation
+
     log = simulate(config, scenario, args.duration, csv_path=args.out, keep=False)
     if args.json:
         record = log.metrics.as_dict()
         record.update(
             config=config_to_dict(config),
+            formulation=resolved_formulation(config),  # the QP form auto picked (sparse.py)
             scenario=scenario.name,
             duration=log.duration,
             seed=config.sim.seed,

@@ -133,6 +133,9 @@ class ControllerConfig:
         hi=0.5,
         doc="feed-forward of the wheel loop's steady-state shortfall e in (v + tau a) / (1 - e)",
     )
+    # The QP's form (``sparse.py``): condensed (jerks only, dense matrices), lifted (jerks and
+    # states, sparse matrices, cost linear in N; piqp only) or picked by N (auto).
+    formulation: Literal["dense", "sparse", "auto"] = "auto"
 
 
 @dataclass(frozen=True)

@@ -37,9 +37,10 @@ import numpy as np
 from .blas import single_blas_thread
 from .config import Config
 from .model import Command, RobotState, integrate
-from .qp import MPCProblem
+from .qp import MPCProblem, ProblemLayout
 from .reference import ReferenceWindow
 from .solvers import PiqpBackend, make_backend
+from .sparse import LiftedSolver, SparseProblem, resolved_formulation
 from .yaw import desired_headings, plan_yaw, plan_yaw_to
 
 #: Largest row violation (unit-length rows, so about metres) accepted from a solver.
@@ -83,7 +84,7 @@ class Plan:
     x: np.ndarray
     theta: np.ndarray
     yaw: np.ndarray
-    problem: MPCProblem = field(repr=False)
+    problem: ProblemLayout = field(repr=False)  # MPCProblem, or SparseProblem (sparse form)
 
     def horizon(self) -> dict[str, np.ndarray]:
         """Predicted positions (N, 2) of ``base``, ``body`` and ``cop`` (for drawing)."""
@@ -153,6 +154,11 @@ class Controller:
         problem: the QP for ``config`` if already built (``MPCProblem.reweighted``; see
             :meth:`retuned`); built from ``config`` when None.
 
+    ``controller.formulation`` (``sparse.resolved_formulation``) picks the condensed QP
+    (``qp.MPCProblem``, this module's solve) or the lifted one (``sparse.SparseProblem``,
+    solved with its own ``LiftedSolver``: the same fallback chain). ``formulation`` says
+    which.
+
     Attributes:
         last_build_time: wall time (s) of the last step's yaw plan, linear term and bounds;
             ``Plan.solve_time`` minus it is the shortcut check and the solve.
@@ -166,13 +172,22 @@ class Controller:
         self.shortcut = shortcut
         if problem is not None and problem.config != config:
             raise ValueError("problem was built for another configuration")
-        self.problem = p = MPCProblem(config) if problem is None else problem
+        self.formulation = resolved_formulation(config)
+        if problem is not None and problem.formulation != self.formulation:
+            raise ValueError(f"problem is {problem.formulation}, config asks {self.formulation}")
         self.last_build_time = 0.0
-        self.backend = make_backend(config.controller.solver, p.hessian, p.constraint_matrix)
-        # Unconstrained optimum x_u = K theta (one mat-vec per period).
-        self._unconstrained_map = -np.linalg.solve(p.hessian, p.gradient_map)
-        self._soft: _SoftQP | None = None
-        self._constraints = p.constraint_matrix
+        self._lifted: LiftedSolver | None = None
+        if self.formulation == "sparse":  # hook: the lifted QP has its own solve (sparse.py)
+            self.problem = p = SparseProblem(config) if problem is None else problem
+            follow = config.controller.yaw == "follow_path"
+            self._lifted = LiftedSolver(p, follow, FEASIBILITY_TOLERANCE)
+        else:
+            self.problem = p = MPCProblem(config) if problem is None else problem
+            self.backend = make_backend(config.controller.solver, p.hessian, p.constraint_matrix)
+            # Unconstrained optimum x_u = K theta (one mat-vec per period).
+            self._unconstrained_map = -np.linalg.solve(p.hessian, p.gradient_map)
+            self._soft: _SoftQP | None = None
+            self._constraints = p.constraint_matrix
         self._predicted_state: RobotState | None = None
         self._prediction_inputs: tuple | None = None
         self._last_finite: RobotState | None = None
@@ -188,7 +203,8 @@ class Controller:
         the path for a weight slider. The new controller starts fresh (no held heading, no
         open-loop prediction), as a constructed one does.
         """
-        if self.problem.same_structure(config):
+        same_form = resolved_formulation(config) == self.formulation
+        if same_form and self.problem.same_structure(config):
             return Controller(config, self.shortcut, self.problem.reweighted(config))
         return Controller(config, self.shortcut)
 
@@ -288,17 +304,25 @@ class Controller:
         else:
             yaw, yaw_acc = plan_yaw_to(state.yaw, state.yaw_rate, self._reference_yaw, p.N, *limits)
         vector_map = None
-        if cfg.controller.yaw == "follow_path" and p.two_mass:
+        if self._lifted is not None:  # hook: the sparse form turns, builds and solves in sparse.py
+            if cfg.controller.yaw == "follow_path":
+                self._lifted.turn(yaw)
+            theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
+            self.last_build_time = time.perf_counter() - start
+            x, word, solver_status, iterations = self._lifted.solve(theta, usable, self.shortcut)
+            status = PlanStatus(word)
+        elif cfg.controller.yaw == "follow_path" and p.two_mass:
             # H turns with the base: its rows use the planned yaw at each sample.
             self._constraints, vector_map = p.turned(yaw)
             self.backend.update_constraints(self._constraints)
             if self._soft is not None:
                 self._soft.update_constraints(self._constraints)
 
-        theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
-        g, lo, hi = p.vectors(theta, vector_map)
-        self.last_build_time = time.perf_counter() - start
-        x, status, solver_status, iterations = self._solve(theta, g, lo, hi, usable)
+        if self._lifted is None:
+            theta = p.theta(state.base, state.body, reference.positions, reference.velocities)
+            g, lo, hi = p.vectors(theta, vector_map)
+            self.last_build_time = time.perf_counter() - start
+            x, status, solver_status, iterations = self._solve(theta, g, lo, hi, usable)
         elapsed = time.perf_counter() - start
 
         base_jerk, body_jerk = p.first_jerks(x)

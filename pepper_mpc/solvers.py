@@ -9,6 +9,8 @@ are set up once and only ``g, lo, hi`` change from one solve to the next.
   eigenvalue is about alpha_4 = 1e-5, so the defaults left jerks off by up to 2e-3
   relative to an exact active-set answer (daqp); these agree to about 3e-6 for one more
   iteration, and still converge with bounds of 1e6 (a smaller eps_abs does not).
+* ``piqp`` on the lifted QP (``sparse.py``): :class:`PiqpSparseBackend`
+  (``piqp.SparseSolver``), same settings, with equality rows for the dynamics.
 * ``daqp``: dual active set (``daqp.Model``), warm-started from the previous active set;
   an optional extra (``pip install pepper-mpc[daqp]``).
 
@@ -103,13 +105,7 @@ class PiqpBackend(QPBackend):
         import piqp
 
         self._piqp = piqp
-        self._status = {
-            piqp.PIQP_SOLVED: SOLVED,
-            piqp.PIQP_MAX_ITER_REACHED: "max_iter",
-            piqp.PIQP_PRIMAL_INFEASIBLE: "infeasible",
-            piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
-            piqp.PIQP_NUMERICS: "numerics",
-        }
+        self._status = _piqp_statuses(piqp)
         self._H = np.array(H, dtype=float, order="F")
         self._A = np.array(A, dtype=float, order="F")
         self._solver = piqp.DenseSolver()
@@ -187,6 +183,128 @@ class DaqpBackend(QPBackend):
         self._A = np.array(A, dtype=float, order="C")
         if self._setup:
             self._model.update(A=self._A)
+
+
+class PiqpSparseBackend:
+    """piqp's sparse interior-point solver for the lifted QP (``sparse.py``), set up once:
+    ``min z^T P z / 2 + c^T z  s.t.  A z = b,  lo <= G z <= hi``.
+
+    ``P``, ``A`` and ``G`` are scipy sparse (CSC; only P's upper triangle is passed). A solve
+    takes new ``c, b, lo, hi``; :meth:`update_constraints` new values of ``G`` in the same
+    pattern. Shapes and patterns are checked before piqp sees them (a wrong-sized update
+    corrupts its workspace silently). Same settings and statuses as :class:`PiqpBackend`.
+
+    ``order`` (a permutation of the variables: solver position -> caller's index) hands piqp
+    the variables stage by stage, which its multistage KKT solver needs to see the banded
+    structure; results come back in the caller's order.
+    """
+
+    name = "piqp"
+
+    def __init__(
+        self,
+        P,
+        A,
+        G,
+        order: np.ndarray | None = None,
+        preconditioner_iter: int = 0,
+        eps_abs: float = 1e-9,
+        eps_rel: float = 1e-12,
+    ) -> None:
+        import piqp
+        import scipy.sparse as sp
+
+        self.n = P.shape[0]
+        self.p, self.m = A.shape[0], G.shape[0]
+        if P.shape != (self.n, self.n) or A.shape[1] != self.n or G.shape[1] != self.n:
+            raise ValueError(f"P {P.shape}, A {A.shape} and G {G.shape} do not fit")
+        self._piqp = piqp
+        self._status = _piqp_statuses(piqp)
+        self._order = np.arange(self.n) if order is None else np.asarray(order)
+        if sorted(self._order) != list(range(self.n)):
+            raise ValueError(f"order must be a permutation of {self.n} variables")
+        o = self._order
+        self._P = sp.csc_matrix(sp.triu(sp.csc_array(P)[o][:, o], format="csc"))
+        self._A = sp.csc_matrix(sp.csc_array(A)[:, o])
+        self._G = sp.csc_matrix(sp.csc_array(G)[:, o])
+        self._solver = piqp.SparseSolver()
+        settings = self._solver.settings
+        settings.preconditioner_iter = preconditioner_iter
+        settings.verbose = False
+        settings.eps_abs = settings.eps_duality_gap_abs = eps_abs
+        settings.eps_rel = settings.eps_duality_gap_rel = eps_rel
+        # The KKT solver for multistage (MPC) structure: the general sparse LDL^T stalled
+        # at max_iter on 12 of 46 constrained periods of sharp_turn at N = 20 (this Hessian
+        # has zero diagonals on the states O1-O3 do not read); this one converged on all in
+        # 7-9 iterations, jerks within 1.4e-7 of the condensed QP's.
+        settings.kkt_solver = piqp.KKTSolver.sparse_multistage
+        self._setup = False
+
+    def solve(self, c: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> SolveResult:
+        """Solve with this period's vectors (shapes checked first)."""
+        if (
+            c.shape != (self.n,)
+            or b.shape != (self.p,)
+            or lo.shape != (self.m,)
+            or hi.shape != (self.m,)
+        ):
+            raise ValueError(
+                f"expected c ({self.n},), b ({self.p},), bounds ({self.m},); "
+                f"got {c.shape}, {b.shape}, {lo.shape}, {hi.shape}"
+            )
+        start = time.perf_counter()
+        c = c[self._order]
+        try:
+            if not self._setup:
+                self._solver.setup(self._P, c, A=self._A, b=b, G=self._G, h_l=lo, h_u=hi)
+                self._setup = True
+            else:
+                self._solver.update(c=c, b=b, h_l=lo, h_u=hi)
+            status = self._solver.solve()
+        except Exception as exc:  # a backend's own error becomes a status, never a crash
+            return SolveResult(
+                None, f"failed: {type(exc).__name__}", 0, time.perf_counter() - start
+            )
+        label = self._status.get(status, f"failed: piqp status {status}")
+        result = self._solver.result
+        x = None
+        if label == SOLVED:
+            x = np.empty(self.n)
+            x[self._order] = result.x
+        iterations = int(result.info.iter)
+        elapsed = time.perf_counter() - start
+        if x is not None and np.count_nonzero(np.isfinite(x)) != x.size:
+            return SolveResult(None, "numerics", iterations, elapsed)
+        return SolveResult(x, label, iterations, elapsed)
+
+    def update_constraints(self, G) -> None:
+        """New values of ``G``: same shape and same sparsity pattern (checked)."""
+        import scipy.sparse as sp
+
+        G = sp.csc_matrix(sp.csc_array(G)[:, self._order])
+        if (
+            G.shape != self._G.shape
+            or G.nnz != self._G.nnz
+            or not np.array_equal(G.indptr, self._G.indptr)
+            or not np.array_equal(G.indices, self._G.indices)
+        ):
+            raise ValueError(
+                f"expected G {self._G.shape} with {self._G.nnz} entries in the set-up "
+                f"pattern, got {G.shape} with {G.nnz}"
+            )
+        self._G = G
+        if self._setup:
+            self._solver.update(G=G)
+
+
+def _piqp_statuses(piqp) -> dict:
+    return {
+        piqp.PIQP_SOLVED: SOLVED,
+        piqp.PIQP_MAX_ITER_REACHED: "max_iter",
+        piqp.PIQP_PRIMAL_INFEASIBLE: "infeasible",
+        piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
+        piqp.PIQP_NUMERICS: "numerics",
+    }
 
 
 BACKENDS = {"piqp": PiqpBackend, "daqp": DaqpBackend}
