@@ -312,6 +312,11 @@ class SparseProblem(ProblemLayout):
     # ------------------------------------------------------------------ per period
 
     @property
+    def rows(self) -> int:
+        """m, the inequality rows (the condensed QP's, on the states)."""
+        return self.constraint_matrix.shape[0]
+
+    @property
     def lifted_size(self) -> int:
         return self.states.size
 

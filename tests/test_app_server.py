@@ -155,13 +155,13 @@ def test_compare_and_drag_widgets(dashboard: Dashboard) -> None:
 
 
 def test_values_outside_a_slider_range_are_kept(dashboard: Dashboard) -> None:
-    """A preset beyond a slider's range (alpha_1 = 0, N = 150) shows at the slider's end and
-    is not changed by the page."""
+    """A preset beyond a slider's range (alpha_1 = 0) shows at the slider's end and is not
+    changed by the page (N = 150 is inside the horizon slider since its range goes to 200)."""
     session = dashboard.session
     session.update_config({"weights": {"alpha1": 0.0}, "controller": {"horizon": 150}})
     panel = dashboard.panel
     assert _wait(lambda: panel.weights.handles[("weights", "alpha1")].value == -3.0)
-    assert _wait(lambda: panel.controller.handles[("controller", "horizon")].value == 100)
+    assert _wait(lambda: panel.controller.handles[("controller", "horizon")].value == 150)
     time.sleep(0.3)
     assert session.desired_config().weights.alpha1 == 0.0
     assert session.desired_config().controller.horizon == 150
