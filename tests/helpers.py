@@ -25,3 +25,18 @@ def rss_bytes(pid: int | str = "self") -> int:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) * 1024
     raise RuntimeError("no VmRSS")
+
+
+def kkt_residual(p, x, g, lo, hi, V=None) -> float:
+    """Stationarity residual with multipliers fitted on the active rows (solver-independent)."""
+    V = p.constraint_matrix if V is None else V
+    v = V @ x
+    active = (v <= lo + 1e-7) | (v >= hi - 1e-7)
+    r = p.hessian @ x + g
+    if not active.any():
+        return float(np.linalg.norm(r) / max(1.0, np.linalg.norm(g)))
+    sign = np.where(v[active] >= hi[active] - 1e-7, 1.0, -1.0)
+    A = V[active].T * sign  # H x + g + A mu = 0 with mu >= 0
+    mu, *_ = np.linalg.lstsq(A, -r, rcond=None)
+    assert mu.min() > -1e-6 * max(1.0, np.abs(mu).max()), "a multiplier has the wrong sign"
+    return float(np.linalg.norm(r + A @ mu) / max(1.0, np.linalg.norm(g)))

@@ -13,7 +13,7 @@ from pepper_mpc.model import cop
 from pepper_mpc.qp import MPCProblem
 from pepper_mpc.solvers import make_backend
 
-from .helpers import rollout
+from .helpers import kkt_residual, rollout
 
 
 def make_config(model: str = "two_mass", N: int = 8, **weights) -> Config:
@@ -165,21 +165,6 @@ def test_turned_rows_are_body_offset_in_base_frame(rng: np.random.Generator) -> 
     np.testing.assert_allclose(
         value[p.row_groups["body"]], np.concatenate([along, across]), atol=1e-10
     )
-
-
-def kkt_residual(p: MPCProblem, x, g, lo, hi, V=None) -> float:
-    """Stationarity residual with multipliers fitted on the active rows (solver-independent)."""
-    V = p.constraint_matrix if V is None else V
-    v = V @ x
-    active = (v <= lo + 1e-7) | (v >= hi - 1e-7)
-    r = p.hessian @ x + g
-    if not active.any():
-        return float(np.linalg.norm(r) / max(1.0, np.linalg.norm(g)))
-    sign = np.where(v[active] >= hi[active] - 1e-7, 1.0, -1.0)
-    A = V[active].T * sign  # H x + g + A mu = 0 with mu >= 0
-    mu, *_ = np.linalg.lstsq(A, -r, rcond=None)
-    assert mu.min() > -1e-6 * max(1.0, np.abs(mu).max()), "a multiplier has the wrong sign"
-    return float(np.linalg.norm(r + A @ mu) / max(1.0, np.linalg.norm(g)))
 
 
 @pytest.mark.parametrize("solver", ["piqp", "daqp"])

@@ -27,7 +27,7 @@ from pepper_mpc.sim import make_simulator
 from pepper_mpc.solvers import SolveResult
 from pepper_mpc.sparse import SparseProblem, resolved_formulation
 
-from .test_qp import kkt_residual
+from .helpers import kkt_residual
 
 JERK_TOL = 1e-3  # of the period's largest jerk (see the module docstring)
 
