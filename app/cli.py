@@ -149,12 +149,12 @@ class Dashboard:
         allowed_hosts: tuple[str, ...] = (),
         token: str | None = None,
     ) -> None:
-        from .backend import Session
         from .page import serving_page
         from .panel import Panel
         from .presets import PresetStore
         from .scene import Scene
         from .security import Guard, make_server
+        from .session import Session
 
         self.store = PresetStore(presets_dir)
         self.session = Session(config, preset=preset, playing=playing)

@@ -1,4 +1,4 @@
-"""The control panel: viser widgets bound to the :class:`~app.backend.Session`.
+"""The control panel: viser widgets bound to the :class:`~app.session.Session`.
 
 Callbacks run on viser's thread pool. They only hand a change to the session (which validates
 it with the library and applies it between control periods) and show the library's message
@@ -6,8 +6,10 @@ when it is refused. :meth:`Panel.sync` (called by the app's frame loop) brings e
 back to the session's configuration, so every tab shows the same settings; a widget set from
 Python fires its callback, which sees an unchanged value and does nothing.
 
-Labels use the paper's names (``alpha_1`` .. ``alpha_4``, ``zeta_f``, ``horizon N``,
-``period T``, ``r``, ``k_x``, ``k_y``). Weights that span decades are log10 sliders.
+The fields are in :mod:`app.fields`, the status table and plots in :mod:`app.plots`. The
+module is past 500 lines because one class binds every widget of the page: its sections
+(messages, run, presets, path, compare, sync) share the panel's state and the rule that a
+widget set from the session never writes back.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,20 +27,14 @@ import viser.uplot
 
 from pepper_mpc.config import Config
 from pepper_mpc.errors import ConfigError, PepperMPCError
-from pepper_mpc.sim import SIMULATORS
-from pepper_mpc.solvers import available_backends
 
-from .backend import (
-    DRAW_AREA,
-    Session,
-    Snapshot,
-    draw_refusal,
-    ground_point,
-    scenario_names,
-)
+from .fields import ADVANCED, CONTROLLER, WEIGHTS, Field, log_marks
 from .page import FOLLOW_LABEL
+from .plots import Plots, status_markdown
 from .presets import SHIPPED_SUFFIX, PresetExistsError, PresetStore, validate_name
 from .security import escape_markdown, send_download
+from .session import DRAW_AREA, Session, draw_refusal, ground_point, scenario_names
+from .view import Snapshot
 
 #: Widgets with more waypoints than this get no drag gizmos (one gizmo per waypoint).
 MAX_GIZMOS = 40
@@ -54,238 +50,6 @@ DRAW_HINT = (
     "point (tick *extend* to add to the current path instead); each click adds a waypoint. "
     "Area: x {:g} to {:g} m, y {:g} to {:g} m (the floor grid)."
 ).format(*DRAW_AREA)
-
-
-@dataclass(frozen=True)
-class Field:
-    """One configuration key bound to one widget.
-
-    ``kind``: ``log`` (a slider over log10 of the value), ``slider``, ``int`` (integer
-    slider) or ``dropdown`` (``options`` maps the label shown to the YAML value).
-    """
-
-    section: str
-    key: str
-    label: str
-    kind: str
-    lo: float = 0.0
-    hi: float = 1.0
-    step: float = 0.1
-    options: dict[str, str] = field(default_factory=dict)
-    hint: str = ""
-
-    def to_widget(self, value: Any) -> Any:
-        if self.kind == "log":
-            return float(min(self.hi, max(self.lo, math.log10(max(float(value), 1e-300)))))
-        if self.kind == "dropdown":
-            return next((k for k, v in self.options.items() if v == value), str(value))
-        if self.kind == "int":
-            return int(value)
-        return float(value)
-
-    def from_widget(self, value: Any) -> Any:
-        if self.kind == "log":
-            return float(10.0 ** float(value))
-        if self.kind == "dropdown":
-            return self.options.get(value, value)
-        if self.kind == "int":
-            return int(value)
-        return float(value)
-
-    def same(self, a: Any, b: Any) -> bool:
-        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-            return math.isclose(float(a), float(b), rel_tol=1e-6, abs_tol=1e-12)
-        return a == b
-
-
-def _log_marks(lo: int, hi: int, every: int) -> tuple:
-    return tuple(
-        (e, f"1e{e}" if e not in (0, 1) else ("1" if e == 0 else "10"))
-        for e in range(lo, hi + 1, every)
-    )
-
-
-WEIGHTS = [
-    Field(
-        "weights",
-        "alpha1",
-        "alpha_1 (log10)",
-        "log",
-        -3,
-        4,
-        0.1,
-        hint="O1 base velocity tracking (eq 13); the slider is log10 of the weight",
-    ),
-    Field(
-        "weights",
-        "alpha2",
-        "alpha_2 (log10)",
-        "log",
-        -3,
-        4,
-        0.1,
-        hint="O2 base position tracking (eq 16); log10 of the weight",
-    ),
-    Field(
-        "weights",
-        "alpha3",
-        "alpha_3 (log10)",
-        "log",
-        -3,
-        6,
-        0.1,
-        hint="O3 robustness: CoP and body centring (eq 17); log10 of the weight",
-    ),
-    Field(
-        "weights",
-        "alpha4",
-        "alpha_4 (log10)",
-        "log",
-        -8,
-        0,
-        0.1,
-        hint="O4 jerk smoothness (eq 26); log10 of the weight",
-    ),
-    Field(
-        "weights",
-        "zeta_f",
-        "zeta_f",
-        "slider",
-        0.0,
-        1.0,
-        0.05,
-        hint="share of CoP centring in O3 (0: body straight above the base)",
-    ),
-]
-CONTROLLER = [
-    Field(
-        "controller",
-        "horizon",
-        "horizon N",
-        "int",
-        2,
-        200,
-        1,
-        hint="samples in the horizon (the QP is rebuilt between periods)",
-    ),
-    Field("controller", "period", "period T (s)", "slider", 0.02, 0.3, 0.01, hint="control period"),
-    Field(
-        "controller",
-        "model",
-        "model",
-        "dropdown",
-        options={"2-mass": "two_mass", "1-mass": "one_mass"},
-    ),
-    Field("controller", "loop", "loop", "dropdown", options={"closed": "closed", "open": "open"}),
-    Field(
-        "controller",
-        "feedback",
-        "feedback",
-        "dropdown",
-        options={"position": "position", "full": "full"},
-        hint="closed loop: measured positions + predicted rates, or the whole measured state",
-    ),
-    Field(
-        "controller",
-        "wheel_lag_compensation",
-        "wheel lag feed-forward (s)",
-        "slider",
-        0.0,
-        0.2,
-        0.005,
-        hint="command (v + tau a) / (1 - e) to a first-order wheel loop; 0: off",
-    ),
-    Field(
-        "controller",
-        "wheel_gain_compensation",
-        "wheel gain feed-forward",
-        "slider",
-        0.0,
-        0.2,
-        0.005,
-        hint="the e of that feed-forward (steady-state shortfall); 0: off",
-    ),
-    Field(
-        "sim",
-        "kind",
-        "simulator",
-        "dropdown",
-        options={kind: kind for kind in SIMULATORS},
-    ),
-    Field(
-        "controller",
-        "solver",
-        "solver",
-        "dropdown",
-        options={name: name for name in available_backends()},
-    ),
-    Field(
-        "controller",
-        "yaw",
-        "yaw mode",
-        "dropdown",
-        options={"fixed": "fixed", "follow path": "follow_path"},
-    ),
-]
-ADVANCED = [
-    Field(
-        "limits",
-        "base_velocity",
-        "v max (m/s)",
-        "slider",
-        0.1,
-        3.0,
-        0.05,
-        hint="base velocity box (eq 32)",
-    ),
-    Field(
-        "limits",
-        "base_acceleration",
-        "a max (m/s^2)",
-        "slider",
-        0.1,
-        5.0,
-        0.05,
-        hint="base acceleration box (eq 33)",
-    ),
-    Field(
-        "robot",
-        "support_radius",
-        "r (m)",
-        "slider",
-        0.03,
-        0.2,
-        0.005,
-        hint="radius of D' (inradius of the wheel triangle D); D'' follows",
-    ),
-    Field(
-        "robot",
-        "body_reach_x",
-        "k_x (m)",
-        "slider",
-        0.01,
-        0.3,
-        0.005,
-        hint="half size of H along x (eqs 37-40)",
-    ),
-    Field(
-        "robot",
-        "body_reach_y",
-        "k_y (m)",
-        "slider",
-        0.01,
-        0.3,
-        0.005,
-        hint="half size of H along y",
-    ),
-    Field("limits", "yaw_rate", "yaw rate max (rad/s)", "slider", 0.1, 6.0, 0.1),
-    Field("limits", "yaw_acceleration", "yaw acc. max (rad/s^2)", "slider", 0.1, 12.0, 0.1),
-    Field("robot", "base_mass", "m_b (kg)", "slider", 1.0, 60.0, 0.5),
-    Field("robot", "body_mass", "m_c (kg)", "slider", 1.0, 60.0, 0.5),
-    Field("robot", "base_height", "l (m)", "slider", 0.02, 0.5, 0.01),
-    Field("robot", "body_height", "h (m)", "slider", 0.2, 1.5, 0.01),
-    Field("sim", "seed", "sim seed", "int", 0, 1000, 1),
-]
 
 
 #: Set while Panel code sets widgets from the session (their callbacks must not echo back).
@@ -343,7 +107,7 @@ class _Bound:
                 f.step,
                 value,
                 hint=hint,
-                marks=_log_marks(int(f.lo), int(f.hi), max(2, math.ceil((f.hi - f.lo) / 3))),
+                marks=log_marks(int(f.lo), int(f.hi), max(2, math.ceil((f.hi - f.lo) / 3))),
             )
         else:
             handle = gui.add_slider(
@@ -551,7 +315,7 @@ class Panel:
         with gui.add_folder("Advanced", expand_by_default=False):
             self.advanced = _Bound(self, gui, ADVANCED, ghost=False)
 
-        self._plots = _Plots(server)
+        self._plots = Plots(server)
 
     # ----------------------------------------------------------------- messages
 
@@ -972,182 +736,3 @@ class Panel:
         if now - self._last_plot >= PLOT_PERIOD:
             self._last_plot = now
             self._plots.update(snap)
-
-
-def _fmt(value: float, digits: int = 3) -> str:
-    return f"{value:.{digits}g}"
-
-
-def status_markdown(snap: Snapshot, config: Config) -> str:
-    """The live numbers as a small markdown table (main lane, and the ghost beside it)."""
-    lanes = [snap.main] + ([snap.ghost] if snap.ghost is not None else [])
-    head = (
-        "| | "
-        + " | ".join(
-            "main" if lane.label == "main" else f"ghost ({escape_markdown(lane.preset)})"
-            for lane in lanes
-        )
-        + " |"
-    )
-    rows = [head, "|---|" + "---|" * len(lanes)]
-
-    def row(name: str, fn: Callable[[dict], str]) -> None:
-        rows.append(f"| {name} | " + " | ".join(fn(lane.numbers) for lane in lanes) + " |")
-
-    row("tracking error (cm)", lambda n: f"{n['tracking_error'] * 100:.1f}")
-    row("rms, last 20 s (cm)", lambda n: f"{n['tracking_rms_window'] * 100:.1f}")
-    row(
-        "CoP use of D'' (%)",
-        lambda n: f"{n['cop_ratio'] * 100:.0f} (max {n['max_cop_ratio'] * 100:.0f})",
-    )
-    row("CoP margin to D (mm)", lambda n: f"{n['margin_d'] * 1000:.0f}")
-    row("QP status", lambda n: n["status"] + (" FALLEN" if n["fallen"] else ""))
-    row("QP form", lambda n: n.get("formulation", ""))
-    row(
-        "QP failures",
-        lambda n: f"{n['failures']}" + (f" ({n['errors']} errors)" if n["errors"] else ""),
-    )
-    row("solve time (ms)", lambda n: f"{n['solve_ms']:.2f} (med {n['solve_ms_median']:.2f})")
-    n = snap.main.numbers
-    w = config.weights
-    weights = (
-        f"alpha = {_fmt(w.alpha1)}, {_fmt(w.alpha2)}, {_fmt(w.alpha3)}, "
-        f"{_fmt(w.alpha4)}; zeta_f = {_fmt(w.zeta_f)}"
-    )
-    state = "playing" if snap.playing else "paused"
-    fall = "\n\n**The robot has fallen.** Reset to continue." if snap.main.fallen else ""
-    rtf = f"{n.get('rtf', 0.0):.2f}" if snap.playing and n.get("rtf", 0.0) > 0 else "-"
-    return (
-        f"t = {snap.time:.1f} s · {state} · x{snap.sim_speed:.2g} · real-time factor "
-        f"{rtf} · missed deadlines {n.get('missed_deadlines', 0)}\n\n"
-        f"{weights}\n\n"
-        + "\n".join(rows)
-        + fall
-        + (f"\n\n{escape_markdown(snap.lag)}" if snap.lag else "")
-    )
-
-
-class _Plots:
-    """The live uPlot charts in a panel docked to the left (rolling window)."""
-
-    SPECS = {
-        "base": (
-            "base position vs reference (m)",
-            ("base x", "ref x", "base y", "ref y"),
-            ("#1f6fe0", "#f0b400", "#9b30d0", "#f07000"),
-            (1, 5, 1, 5),
-        ),
-        "cop": (
-            "CoP - b (m), bounds of D''",
-            ("x", "y", "+3r~", "-3r~"),
-            ("#d03020", "#20a050", "#999999", "#999999"),
-            (1, 1, 4, 4),
-        ),
-        "body": (
-            "c - b (m), bounds of H",
-            ("x", "y", "+k_x", "-k_x", "+k_y", "-k_y"),
-            ("#d03090", "#3060d0", "#999999", "#999999", "#bbbbbb", "#bbbbbb"),
-            (1, 1, 4, 4, 2, 2),
-        ),
-        "vel": (
-            "base velocity (m/s), limits",
-            ("vx", "vy", "+v", "-v"),
-            ("#1f6fe0", "#20a050", "#999999", "#999999"),
-            (1, 1, 4, 4),
-        ),
-        "acc": (
-            "base acceleration (m/s^2), limits",
-            ("ax", "ay", "+a", "-a"),
-            ("#1f6fe0", "#20a050", "#999999", "#999999"),
-            (1, 1, 4, 4),
-        ),
-        "qp": ("QP solve time (ms)", ("solve",), ("#555555",), (1,)),
-    }
-
-    def __init__(self, server: viser.ViserServer) -> None:
-        self.panel = server.gui.add_panel()
-        self.handles: dict[str, Any] = {}
-        self._ghost = False
-        with self.panel.add_tab("Live plots"):
-            for key, (title, names, colors, dash) in self.SPECS.items():
-                self.handles[key] = server.gui.add_uplot(
-                    data=tuple(np.zeros(2) for _ in range(len(names) + 1)),
-                    series=self._series(names, colors, dash),
-                    title=title,
-                    height=150,
-                    legend={"show": True},
-                    scales={"x": {"time": False}},
-                )
-        self.panel.dock_left()
-
-    @staticmethod
-    def _series(names: tuple[str, ...], colors: tuple[str, ...], dash: tuple[int, ...]) -> tuple:
-        series: list[viser.uplot.Series] = [{"label": "t (s)"}]
-        for name, color, d in zip(names, colors, dash, strict=True):
-            s: viser.uplot.Series = {"label": name, "stroke": color, "width": 1.5}
-            if d > 1:
-                s["dash"] = [d, d]
-            series.append(s)
-        return tuple(series)
-
-    def update(self, snap: Snapshot) -> None:
-        p = snap.main.plots
-        if not p or len(p["t"]) < 2:
-            return
-        n = snap.main.numbers
-        t = p["t"]
-        ones = np.ones_like(t)
-        data = {
-            "base": (t, p["base_x"], p["ref_x"], p["base_y"], p["ref_y"]),
-            "cop": (
-                t,
-                p["cop_rel_x"],
-                p["cop_rel_y"],
-                n["bound_cop"] * ones,
-                -n["bound_cop"] * ones,
-            ),
-            "body": (
-                t,
-                p["body_rel_x"],
-                p["body_rel_y"],
-                n["bound_kx"] * ones,
-                -n["bound_kx"] * ones,
-                n["bound_ky"] * ones,
-                -n["bound_ky"] * ones,
-            ),
-            "vel": (t, p["vx"], p["vy"], n["bound_v"] * ones, -n["bound_v"] * ones),
-            "acc": (t, p["ax"], p["ay"], n["bound_a"] * ones, -n["bound_a"] * ones),
-            "qp": (t, p["solve_ms"]),
-        }
-        g = snap.ghost_plots
-        ghost_on = bool(g)
-        if ghost_on != self._ghost:
-            self._ghost = ghost_on
-            for key, (_title, names, colors, dash) in self.SPECS.items():
-                series = self._series(names, colors, dash)
-                if ghost_on and key in ("base", "cop", "body", "qp"):
-                    series = series + (
-                        {
-                            "label": "ghost " + names[0],
-                            "stroke": "#ff8c1e",
-                            "width": 1.5,
-                            "dash": [2, 2],
-                        },
-                    )
-                    if key != "qp":
-                        series = series + (
-                            {
-                                "label": "ghost " + names[1 if key != "base" else 2],
-                                "stroke": "#ffb060",
-                                "width": 1.5,
-                                "dash": [2, 2],
-                            },
-                        )
-                self.handles[key].series = series
-        if ghost_on:
-            data["base"] += (g["base_x"], g["base_y"])
-            data["cop"] += (g["cop_rel_x"], g["cop_rel_y"])
-            data["body"] += (g["body_rel_x"], g["body_rel_y"])
-            data["qp"] += (g["solve_ms"],)
-        for key, arrays in data.items():
-            self.handles[key].data = tuple(np.asarray(a, dtype=float) for a in arrays)

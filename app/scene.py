@@ -1,4 +1,4 @@
-"""The 3D scene: places what a :class:`~app.backend.Snapshot` says, nothing more.
+"""The 3D scene: places what a :class:`~app.view.Snapshot` says, nothing more.
 
 Every node is created once (:meth:`Scene.__init__`); :meth:`Scene.draw` moves them, inside
 ``server.atomic()`` so that a frame reaches the browsers whole. Geometry (vertices of D, D',
@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from .backend import LaneView, Snapshot
 from .robot_mesh import pepper_parts
+from .view import LaneView, LocalShapes, Snapshot
 
 # Colours (RGB 0-255).
 C_TRIANGLE = (40, 40, 48)
@@ -206,7 +206,7 @@ class Scene:
         self.rectangle_turning = sc.add_line_segments(
             "/shapes_turning/rectangle_H", seg, C_RECT, thickness=0.01, visible=False
         )
-        self._local_shapes: dict[str, np.ndarray] | None = None
+        self._local_shapes: LocalShapes | None = None
         self._rect_turns = False
         self.c_ground = sc.add_icosphere(
             "/points/c_ground", radius=0.022, color=C_BODY, subdivisions=2, scale=(1.0, 1.0, 0.25)
@@ -291,10 +291,10 @@ class Scene:
         local = view.local_shapes
         if local is not self._local_shapes:
             self._local_shapes = local
-            self.triangle.points = _polyline(local["triangle"], _Z_GROUND, closed=True)
-            self.circle.points = _polyline(local["circle"], _Z_GROUND)
-            self.octagon.points = _polyline(local["octagon"], _Z_GROUND * 2, closed=True)
-            rect = _polyline(local["rectangle"], _Z_GROUND * 3, closed=True)
+            self.triangle.points = _polyline(local.triangle, _Z_GROUND, closed=True)
+            self.circle.points = _polyline(local.circle, _Z_GROUND)
+            self.octagon.points = _polyline(local.octagon, _Z_GROUND * 2, closed=True)
+            rect = _polyline(local.rectangle, _Z_GROUND * 3, closed=True)
             self.rectangle.points = rect
             self.rectangle_turning.points = rect
         if view.rectangle_turns != self._rect_turns:

@@ -166,13 +166,13 @@ def test_loop_survives_controller_exceptions(monkeypatch: pytest.MonkeyPatch) ->
     for _ in range(3):
         session.step_once()
     numbers = session.snapshot().main.numbers
-    assert numbers["status"] == "hold" and numbers["errors"] == 3
-    assert "backend exploded" in numbers["error"]
+    assert numbers.status == "hold" and numbers.errors == 3
+    assert "backend exploded" in numbers.error
     assert session.snapshot().time == pytest.approx(0.4)
     # The next configuration change builds a working controller again.
     session.update_config({"weights": {"alpha1": 11.0}})
     session.step_once()
-    assert session.snapshot().main.numbers["status"] == "solved"
+    assert session.snapshot().main.numbers.status == "solved"
 
 
 def test_loop_thread_plays_and_survives_failures(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -193,7 +193,7 @@ def test_loop_thread_plays_and_survives_failures(monkeypatch: pytest.MonkeyPatch
         while session.snapshot().time < t0 + 1.0 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert session.snapshot().time >= t0 + 1.0, "the loop stopped advancing"
-        assert session.snapshot().main.numbers["errors"] > 0
+        assert session.snapshot().main.numbers.errors > 0
         assert session._thread is not None and session._thread.is_alive()
         session.update_config({"weights": {"alpha3": 100.0}})
         while (

@@ -107,7 +107,7 @@ def test_speed_change_keeps_the_reference_point() -> None:
     session.step_once()
     # One period at the new speed: 0.2 m/s x 0.1 s further along +x.
     np.testing.assert_allclose(_ref(session), before + [0.02, 0.0], atol=1e-12)
-    assert session.snapshot().main.numbers["status"] == "solved"
+    assert session.snapshot().main.numbers.status == "solved"
 
 
 def test_path_edit_restarts_at_the_projection() -> None:
@@ -208,7 +208,7 @@ def test_ghost_with_another_preset_differs_and_takes_changes() -> None:
     snap = session.snapshot()
     assert snap.ghost is not None and snap.ghost.preset == "paper_set2"
     assert np.linalg.norm(snap.ghost.pose.base - snap.main.pose.base) > 1e-4
-    assert set(snap.ghost_plots) >= {"base_x", "cop_rel_x"}
+    assert snap.ghost_plots is not None and len(snap.ghost_plots.cop_rel_x) > 0
     # A weight change on the ghost side applies at the next period; the main is untouched.
     session.update_config({"weights": {"alpha3": 2.0}}, ghost=True)
     session.step_once()

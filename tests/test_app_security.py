@@ -605,9 +605,9 @@ def test_a_loop_that_cannot_keep_up_rests_says_so_and_pauses(monkeypatch) -> Non
     work = 0.12
     original = backend.Lane.advance
 
-    def slow_advance(self, path):
+    def slow_advance(self):
         time.sleep(work)
-        original(self, path)
+        original(self)
 
     monkeypatch.setattr(backend.Lane, "advance", slow_advance)
     session = backend.Session(default_config(), playing=False)
@@ -640,7 +640,7 @@ def test_a_loop_that_cannot_keep_up_rests_says_so_and_pauses(monkeypatch) -> Non
     _figure(
         "realtime",
         f"x8 asked, {work} s of work per period: rests {min(rests):.3f}..{max(rests):.3f} s, "
-        f"real-time factor {lagging.main.numbers['rtf']:.2f}; status says {lagging.lag!r}; "
+        f"real-time factor {lagging.main.numbers.rtf:.2f}; status says {lagging.lag!r}; "
         f"then paused: {paused.message!r}",
     )
 

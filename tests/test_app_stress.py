@@ -40,6 +40,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import app.backend as backend
+import app.lane as lane_module
 from app.backend import DASHBOARD_PATH, PLOT_ROWS, TRAIL_POINTS, Session
 from app.presets import MAX_NAME_LENGTH, PresetStore
 from pepper_mpc.config import MAX_PRESET_BYTES, Config, default_config, dump_config, load_config
@@ -165,7 +166,7 @@ def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
     of this process (server, session and frame loop) between t = 45 s and t = 180 s < 5 MiB.
     """
     rows_cap = 300
-    monkeypatch.setattr(backend, "HISTORY_ROWS", rows_cap)
+    monkeypatch.setattr(lane_module, "HISTORY_ROWS", rows_cap)
     running = _Running(tmp_path / "presets")
     contexts = []
     try:
@@ -196,14 +197,14 @@ def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
     lane = session.main
     assert len(lane.rows) == lane.rows.maxlen == rows_cap
     assert len(lane.trail_base) == len(lane.trail_cop) == TRAIL_POINTS
-    assert len(snap.main.plots["t"]) == PLOT_ROWS
+    assert len(snap.main.plots.t) == PLOT_ROWS
     assert len(snap.main.trail_base) == TRAIL_POINTS
     assert session.latencies.maxlen is not None and session._rtf.maxlen is not None
-    assert snap.main.numbers["errors"] == 0 and snap.main.numbers["failures"] == 0
+    assert snap.main.numbers.errors == 0 and snap.main.numbers.failures == 0
     assert not thread_errors and not running.frame_errors
     assert all(m > 0.05 for m in moved), moved
     growth = rss_180 - rss_45
-    periods = snap.main.numbers["periods"]
+    periods = snap.main.numbers.periods
     _figure(
         "long_run",
         f"3 Chromium clients, t = {snap.time:.1f} s simulated in "
@@ -212,7 +213,7 @@ def test_three_browser_clients_for_three_simulated_minutes_bounded_memory(
         f"{session.missed_deadlines}; RSS {rss_45 / 2**20:.1f} MiB at t=45 s -> "
         f"{rss_180 / 2**20:.1f} MiB at t=180 s ({growth / 2**20:+.2f} MiB over "
         f"{wall_180 - wall_45:.1f} s wall); rows {len(lane.rows)}/{rows_cap}, trail "
-        f"{len(lane.trail_base)}/{TRAIL_POINTS}, plot {len(snap.main.plots['t'])}/"
+        f"{len(lane.trail_base)}/{TRAIL_POINTS}, plot {len(snap.main.plots.t)}/"
         f"{PLOT_ROWS}; robot moved {min(moved):.2f}..{max(moved):.2f} m on the pages",
     )
     assert growth < 5 * 2**20, f"RSS grew by {growth / 2**20:.2f} MiB with full buffers"
@@ -577,7 +578,7 @@ def test_concurrent_changes_apply_whole_between_periods(thread_errors) -> None:
     final = session.desired_config()
     snap = session.snapshot()
     assert snap.config == final
-    assert snap.main.numbers["errors"] == 0 and snap.message == ""
+    assert snap.main.numbers.errors == 0 and snap.message == ""
 
     def sections(c) -> tuple:
         return (c.weights, c.limits, c.controller, c.robot, c.sim)
@@ -678,7 +679,7 @@ def test_page_closed_mid_callback_does_not_disturb_the_loop(
     out, err = capfd.readouterr()
     assert alive and not thread_errors and not running.frame_errors
     assert "Traceback" not in out + err, out + err
-    assert session.snapshot().main.numbers["errors"] == 0
+    assert session.snapshot().main.numbers.errors == 0
     _figure(
         "disconnect",
         f"page closed inside the callback at t = {t_closed:.1f} s; loop at "
