@@ -404,7 +404,7 @@ def test_values_out_of_range_or_not_finite_are_refused_and_put_back(dash, client
         _gui_update(alpha1, {"value": float("nan")}),
         _gui_update(horizon, {"value": 1e308}),
         _gui_update(horizon, {"value": 20.5}),
-        _gui_update(horizon, {"value": 200}),
+        _gui_update(horizon, {"value": 201}),  # the slider ends at 200 (issue 15)
         _gui_update(period, {"value": 0.001}),
         _gui_update(period, {"value": "0.1"}),
         _gui_update(dash.panel.compare, {"value": 1}),
