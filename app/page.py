@@ -13,7 +13,8 @@ server hands out a copy of viser's ``index.html`` with :data:`PAGE_SCRIPT` in it
 * **Follow robot.** While the panel's *follow robot* box is ticked, every animation frame
   moves the camera's orbit target (and with it the camera) by the robot's displacement on the
   ground (``cameraControl.moveTo``): the user's own orbiting and zooming still work, around
-  the robot.
+  the robot. Jumps over 0.5 m in the first 5 s after the page opens are the robot being
+  placed (the first camera is already set relative to it), not followed.
 * **No upload toast.** viser shows "File uploaded successfully." once the bytes have arrived,
   before the dashboard has read the file; the dashboard says itself whether the preset was
   loaded or refused (one place for messages), so that toast is hidden.
@@ -61,6 +62,7 @@ PAGE_SCRIPT = """
     return followBox !== null && followBox.checked === true;
   };
   let last = null;
+  const opened = performance.now();
   const follow = () => {
     requestAnimationFrame(follow);
     const m = window.__viserMutable;
@@ -72,7 +74,11 @@ PAGE_SCRIPT = """
       const d = p.clone().sub(last);
       const up = m.camera.up.clone().normalize();
       d.addScaledVector(up, -d.dot(up));  // along the ground only
-      if (d.lengthSq() > 1e-12) {
+      // The first placements after the page opens (the robot frame is created at the
+      // origin, then put where the robot is) are not motion: the first camera is already
+      // set relative to the robot.
+      const settling = performance.now() - opened < 5000 && d.lengthSq() > 0.25;
+      if (d.lengthSq() > 1e-12 && !settling) {
         const target = m.cameraControl.getTarget(p.clone());
         m.cameraControl.moveTo(target.x + d.x, target.y + d.y, target.z + d.z, false);
         if (m.requestRender) m.requestRender();
