@@ -312,6 +312,40 @@ def test_two_processes_on_one_sqlite_storage(tmp_path):
     two_workers_one_study(f"sqlite:///{tmp_path / 'shared.db'}", tmp_path)
 
 
+def _spawned_workers(parent: int) -> list[int]:
+    """PIDs of the multiprocessing workers (``spawn_main``) whose parent is ``parent``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == parent and b"spawn_main" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def test_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path):
+    """Ctrl-C to the process group while --jobs 2 workers are still importing (spawned
+    processes take about a second before their own code runs): no worker prints a
+    KeyboardInterrupt traceback (they inherit SIGINT ignored; the parent handles it)."""
+    out = tmp_path / "out"
+    p = cli("tune", "--preset", "default", "--set", "controller.solver=daqp", "--scenario",
+            "push", "--duration", "1.5", "--trials", "500", "--jobs", "2", "--out", str(out),
+            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and len(_spawned_workers(p.pid)) < 2:
+        time.sleep(0.02)
+    assert len(_spawned_workers(p.pid)) == 2, "the two workers never started"
+    os.killpg(p.pid, signal.SIGINT)  # the workers exist and are still importing
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+
+
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_ctrl_c_keeps_finished_trials(tmp_path, jobs):
     """In this process or in worker processes (--jobs 2), Ctrl-C (SIGINT to the process

@@ -297,8 +297,15 @@ def run_workers(
         for i, n in enumerate(shares)
         if n > 0
     ]
-    for p in procs:
-        p.start()
+    # A worker ignores Ctrl-C from its first instruction: SIG_IGN survives the spawn's exec
+    # and Python keeps an inherited SIG_IGN, so a Ctrl-C while a worker still imports does
+    # not print its traceback (the parent alone handles Ctrl-C, below).
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     interrupted = False
     while True:
         try:
