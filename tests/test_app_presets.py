@@ -48,6 +48,8 @@ def store(tmp_path: Path) -> PresetStore:
         "C:x",
         "a..b",
         "semi;colon",
+        "0.",  # would be the file "0..yaml" (found by hypothesis in test_app_stress)
+        "x..yaml",
     ],
 )
 def test_bad_names_are_refused(name: str) -> None:
