@@ -5,8 +5,8 @@ same default folder (:data:`DEFAULT_PRESETS_DIR`, option ``--presets-dir``).
 
 A user preset is ``<presets dir>/<name>.yaml`` in the format :mod:`pepper_mpc.config` reads
 and validates. Names are a short allow-list (letters, digits, ``_ - .`` and spaces; no leading
-dot, no trailing dot, no ``..``, no separators, no NUL, at most :data:`MAX_NAME_LENGTH` characters), so a name
-can never reach outside the folder. A file of the folder that is a symbolic link to a file
+or trailing dot, no ``..``, no separators, no NUL, at most :data:`MAX_NAME_LENGTH` characters),
+so a name can never reach outside the folder. A file of the folder that is a symbolic link to a file
 outside it is neither listed nor read (the page must not read, or show, files outside its
 folder), and a save replaces such a link instead of writing through it. Saves follow
 ``files.py``'s rule (atomic for a regular file); an existing preset is replaced only when the
