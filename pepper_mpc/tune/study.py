@@ -251,6 +251,7 @@ def _worker_main(storage_url, name, spec_dict, trials, sampler, seed, worker, re
     # The parent owns Ctrl-C: it sets ``stop`` and each worker ends after its running trial
     # (a KeyboardInterrupt in the middle of a database write would leave a broken session).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # see _start_deaf_to_ctrl_c
     run_trials(
         storage_url,
         name,
@@ -262,6 +263,27 @@ def _worker_main(storage_url, name, spec_dict, trials, sampler, seed, worker, re
         worker,
         should_stop=stop.is_set,
     )
+
+
+def _start_deaf_to_ctrl_c(procs) -> None:
+    """Start the workers so that a Ctrl-C while they still import prints no traceback (the
+    parent alone handles Ctrl-C): SIG_IGN (main thread) or a blocked SIGINT (any other
+    thread: ``signal.signal`` works only in the main one) survives the spawn's exec, and
+    Python keeps an inherited SIG_IGN; ``_worker_main`` ignores it and unblocks it."""
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            for p in procs:
+                p.start()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def run_workers(
@@ -297,15 +319,7 @@ def run_workers(
         for i, n in enumerate(shares)
         if n > 0
     ]
-    # A worker ignores Ctrl-C from its first instruction: SIG_IGN survives the spawn's exec
-    # and Python keeps an inherited SIG_IGN, so a Ctrl-C while a worker still imports does
-    # not print its traceback (the parent alone handles Ctrl-C, below).
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        for p in procs:
-            p.start()
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    _start_deaf_to_ctrl_c(procs)
     interrupted = False
     while True:
         try:
