@@ -30,6 +30,11 @@ default preset (the paper's weight set 1, N = 20, T = 0.1 s, fixed yaw). It meas
 Variants are timed in rounds, round-robin, so that a slow spell of this shared machine falls
 on all of them alike. ``--quick`` is the short run CI uses; ``--json FILE`` writes the same
 numbers (by the rule of ``files.py``: atomically for a regular file).
+
+Size: about 900 lines, over the house's ~500, because its three sections (variants,
+measuring, output) exchange one untyped result record that only this command reads and
+writes to JSON; they would split along the section markers below, with that record made a
+dataclass first (not done yet).
 """
 
 from __future__ import annotations
