@@ -376,12 +376,13 @@ def test_one_mass_model_at_high_speed_is_reported_not_tuned():
     """What the 1-mass model does at high speed on this plant, next to the 2-mass model;
     the plant was not tuned to make either fall.
 
-    Measured (default plant, high_speed, closed loop; README_sim.md): 1-mass max CoP
-    octagon ratio 1.045, min support margin +12.5 mm, did not fall; 2-mass 1.029,
-    +14.2 mm, did not fall (kinematic plant: 1-mass 1.000 / +11.7 mm, 2-mass 0.953 /
-    +24.1 mm). So here neither falls: the plant's departures from the model move the CoP
-    by less than the gap between D'' and D. The paper's real robot lost balance with the
-    1-mass model; this simulator does not reproduce that, and the test pins what it does.
+    Measured (default plant, high_speed, closed loop with position feedback and the CoP's
+    intra-period extremes; README, "The dynamic simulator"): 1-mass max CoP octagon ratio
+    1.078, min support margin +10.8 mm, did not fall; 2-mass 0.933, +23.7 mm, did not fall
+    (kinematic plant: 1-mass 1.000 / +11.7 mm, 2-mass 0.953 / +24.1 mm). So here neither
+    falls: the plant's departures from the model move the CoP by less than the gap between
+    D'' and D. The paper's real robot lost balance with the 1-mass model; this simulator
+    does not reproduce that, and the test pins what it does.
     """
     one, two = run("paper_one_mass", "high_speed"), run("paper_set1", "high_speed")
     for log in (one, two):
