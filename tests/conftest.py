@@ -7,6 +7,10 @@ import os
 import numpy as np
 import pytest
 
+# Debian's Chromium (never ``playwright install``) and the flags checked on this machine,
+# the same as the screenshot tool's.
+from app.screenshot import CHROMIUM
+from app.screenshot import FLAGS as CHROMIUM_FLAGS
 from pepper_mpc.config import Config, default_config
 
 
@@ -22,19 +26,6 @@ def rng() -> np.random.Generator:
 
 # ----------------------------------------------------------------------------- browser
 
-#: Debian's Chromium (never ``playwright install``) and the flags checked on this machine.
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
 #: CI sets PEPPER_MPC_REQUIRE_BROWSER=1: a missing browser then fails instead of skipping.
 BROWSER_REQUIRED = os.environ.get("PEPPER_MPC_REQUIRE_BROWSER") == "1"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -40,3 +41,21 @@ def kkt_residual(p, x, g, lo, hi, V=None) -> float:
     mu, *_ = np.linalg.lstsq(A, -r, rcond=None)
     assert mu.min() > -1e-6 * max(1.0, np.abs(mu).max()), "a multiplier has the wrong sign"
     return float(np.linalg.norm(r + A @ mu) / max(1.0, np.linalg.norm(g)))
+
+
+def wait_until(predicate, timeout: float, step: float = 0.05) -> bool:
+    """Poll ``predicate`` every ``step`` s until it is true or ``timeout`` s have passed;
+    returns its last value (as a bool)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return bool(predicate())
+
+
+def input_id(page, label: str) -> str:
+    """The element id of the GUI row labelled ``label`` (viser: ``<label for=ID>``)."""
+    ident = page.locator("label", has_text=label).first.get_attribute("for")
+    assert ident, f"no label {label!r}"
+    return ident

@@ -35,6 +35,8 @@ from pepper_mpc.scenarios import Scenario
 from pepper_mpc.sim.kinematic import KinematicSimulator
 from pepper_mpc.solvers import SolveResult
 
+from .helpers import wait_until
+
 STRAIGHT = PathConfig(waypoints=((0.0, 0.0), (3.0, 0.0)), speed=0.5, closed=False)
 
 
@@ -245,10 +247,7 @@ def test_pause_and_speed_are_published_at_once() -> None:
 
 
 def _wait_until(predicate, timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not predicate():
-        time.sleep(0.01)
-    return predicate()
+    return wait_until(predicate, timeout, 0.01)
 
 
 def test_paused_time_is_not_in_the_real_time_factor() -> None:

@@ -16,6 +16,9 @@ import pytest
 from pepper_mpc.config import PathConfig, default_config
 from pepper_mpc.runner import COLUMNS
 
+from .helpers import input_id as _input_id
+from .helpers import wait_until
+
 pytestmark = pytest.mark.browser
 
 
@@ -66,18 +69,7 @@ def page(browser, running):
 
 
 def _wait(predicate, timeout: float = 40.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
-
-
-def _input_id(page, label: str) -> str:
-    ident = page.locator("label", has_text=label).first.get_attribute("for")
-    assert ident, f"no label {label!r}"
-    return ident
+    return wait_until(predicate, timeout, 0.05)
 
 
 def _robot_xy(page) -> np.ndarray:

@@ -15,6 +15,9 @@ import pytest
 
 from pepper_mpc.config import default_config
 
+from .helpers import input_id as _input_id
+from .helpers import wait_until
+
 pytestmark = pytest.mark.browser
 
 
@@ -44,18 +47,7 @@ def _open(browser, dash, width: int = 1400, height: int = 900):
 
 
 def _wait(predicate, timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
-
-
-def _input_id(page, label: str) -> str:
-    ident = page.locator("label", has_text=label).first.get_attribute("for")
-    assert ident, f"no label {label!r}"
-    return ident
+    return wait_until(predicate, timeout, 0.05)
 
 
 def _body(page) -> str:

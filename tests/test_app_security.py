@@ -34,18 +34,14 @@ from app.cli import Dashboard
 from pepper_mpc.config import default_config
 
 from .conftest import BROWSER_REQUIRED, CHROMIUM, CHROMIUM_FLAGS, _browser_missing
+from .helpers import wait_until
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 REBIND = "rebind.attacker.test"
 
 
 def _wait(predicate, timeout: float = 30.0, step: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
+    return wait_until(predicate, timeout, step)
 
 
 def _figure(key: str, text: str) -> None:

@@ -14,6 +14,8 @@ import pytest
 from app.cli import Dashboard, is_loopback
 from pepper_mpc.config import default_config
 
+from .helpers import wait_until
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -29,12 +31,7 @@ def dashboard(tmp_path: Path):
 
 
 def _wait(predicate, timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+    return wait_until(predicate, timeout, 0.02)
 
 
 def test_page_is_served_on_loopback(dashboard: Dashboard) -> None:

@@ -46,7 +46,7 @@ from app.presets import MAX_NAME_LENGTH, PresetStore
 from pepper_mpc.config import MAX_PRESET_BYTES, Config, default_config, dump_config, load_config
 from pepper_mpc.errors import ConfigError
 
-from .helpers import rss_bytes
+from .helpers import rss_bytes, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Figures printed for the notes (run with ``-s`` to see them).
@@ -59,12 +59,7 @@ def _figure(key: str, text: str) -> None:
 
 
 def _wait(predicate, timeout: float = 15.0, step: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
+    return wait_until(predicate, timeout, step)
 
 
 # ----------------------------------------------------------------------------- browser

@@ -8,7 +8,6 @@ front point applied from the page changes the backend's weights. Skipped without
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import pytest
@@ -17,16 +16,13 @@ pytest.importorskip("optuna")
 
 from pepper_mpc.config import PathConfig, default_config  # noqa: E402
 
+from .helpers import wait_until
+
 SHORT_PATH = PathConfig(waypoints=((0.0, 0.0), (1.0, 0.0), (1.0, 0.8)), speed=0.6)
 
 
 def _wait(predicate, timeout: float = 120.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.1)
-    return predicate()
+    return wait_until(predicate, timeout, 0.1)
 
 
 def _config():
