@@ -265,6 +265,14 @@ def _worker_main(storage_url, name, spec_dict, trials, sampler, seed, worker, re
     )
 
 
+def _waiting_trials(storage_url: str, name: str) -> int:
+    """How many enqueued (WAITING) trials the study has."""
+    storage = open_storage(storage_url)
+    study_id = storage.get_study_id_from_name(name)
+    waiting = (optuna.trial.TrialState.WAITING,)
+    return len(storage.get_all_trials(study_id, deepcopy=False, states=waiting))
+
+
 def _start_deaf_to_ctrl_c(procs) -> None:
     """Start the workers so that a Ctrl-C while they still import prints no traceback (the
     parent alone handles Ctrl-C): SIG_IGN (main thread) or a blocked SIGINT (any other
@@ -306,6 +314,11 @@ def run_workers(
         KeyboardInterrupt: Ctrl-C, after the workers ended.
         RuntimeError: a worker died with an error (its message went to stderr).
     """
+    if jobs > 1 and trials > 0 and _waiting_trials(storage_url, name):
+        # The enqueued starting trial (create_study) runs here, before the workers: two
+        # workers could both take it from SQLite (no row locks) and run it twice.
+        run_trials(storage_url, name, spec, 1, sampler, seed, on_report)
+        trials -= 1
     ctx = mp.get_context("spawn")  # no inherited database connections or threads
     reports = ctx.Queue()
     stopping = ctx.Event()
